@@ -274,6 +274,74 @@ fn pattern(
     }
 }
 
+/// The contents of a `camera.json`, validated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraConfig {
+    /// The camera.
+    pub camera: PinholeCamera,
+    /// Its pose in the world.
+    pub world_from_camera: Isometry3<f64>,
+    /// Frame names, when listed (never empty).
+    pub frames: Option<Vec<String>>,
+    /// Colour file pattern with `{i}`, when given.
+    pub color_pattern: Option<String>,
+    /// Depth file pattern with `{i}`, when given.
+    pub depth_pattern: Option<String>,
+    /// Metres per unit of 16-bit depth.
+    pub depth_scale: f64,
+}
+
+/// Parses and validates the text of a `camera.json`; `path` names it in errors.
+pub fn parse_camera_json(path: &Path, text: &str) -> Result<CameraConfig, CaptureError> {
+    let file: CameraFile = serde_json::from_str(text).map_err(|e| CaptureError::Json {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    let i = &file.intrinsics;
+    let camera = PinholeCamera {
+        width: i.width,
+        height: i.height,
+        fx: i.fx,
+        fy: i.fy,
+        cx: i.cx,
+        cy: i.cy,
+        distortion: parse_distortion(path, &i.distortion)?,
+    };
+    camera
+        .validate()
+        .map_err(|e| field(path, "intrinsics", e.to_string()))?;
+    if camera.pixel_count() > 1 << 28 {
+        return Err(field(
+            path,
+            "intrinsics",
+            format!("{}x{} is too large", camera.width, camera.height),
+        ));
+    }
+    let world_from_camera = parse_pose(path, &file.world_from_camera)?;
+    let depth_scale = file.depth_scale.unwrap_or(0.001);
+    if !(depth_scale.is_finite() && depth_scale > 0.0) {
+        return Err(field(
+            path,
+            "depth_scale",
+            format!("{depth_scale} must be positive"),
+        ));
+    }
+    let files = file.files.as_ref();
+    let color_pattern = pattern(path, "files.color", &files.and_then(|f| f.color.clone()))?;
+    let depth_pattern = pattern(path, "files.depth", &files.and_then(|f| f.depth.clone()))?;
+    if file.frames.as_ref().is_some_and(|f| f.is_empty()) {
+        return Err(field(path, "frames", "is empty"));
+    }
+    Ok(CameraConfig {
+        camera,
+        world_from_camera,
+        frames: file.frames,
+        color_pattern,
+        depth_pattern,
+        depth_scale,
+    })
+}
+
 impl CaptureFolder {
     /// Opens a capture folder and reads its `camera.json`.
     pub fn open(dir: &Path) -> Result<CaptureFolder, CaptureError> {
@@ -282,46 +350,9 @@ impl CaptureFolder {
             path: json_path.clone(),
             source,
         })?;
-        let file: CameraFile = serde_json::from_str(&text).map_err(|e| CaptureError::Json {
-            path: json_path.clone(),
-            message: e.to_string(),
-        })?;
-        let i = &file.intrinsics;
-        let camera = PinholeCamera {
-            width: i.width,
-            height: i.height,
-            fx: i.fx,
-            fy: i.fy,
-            cx: i.cx,
-            cy: i.cy,
-            distortion: parse_distortion(&json_path, &i.distortion)?,
-        };
-        camera
-            .validate()
-            .map_err(|e| field(&json_path, "intrinsics", e.to_string()))?;
-        let world_from_camera = parse_pose(&json_path, &file.world_from_camera)?;
-        let depth_scale = file.depth_scale.unwrap_or(0.001);
-        if !(depth_scale.is_finite() && depth_scale > 0.0) {
-            return Err(field(
-                &json_path,
-                "depth_scale",
-                format!("{depth_scale} must be positive"),
-            ));
-        }
-        let files = file.files.as_ref();
-        let color_pattern = pattern(
-            &json_path,
-            "files.color",
-            &files.and_then(|f| f.color.clone()),
-        )?;
-        let depth_pattern = pattern(
-            &json_path,
-            "files.depth",
-            &files.and_then(|f| f.depth.clone()),
-        )?;
-        let frames = match file.frames {
-            Some(frames) if !frames.is_empty() => frames,
-            Some(_) => return Err(field(&json_path, "frames", "is empty")),
+        let config = parse_camera_json(&json_path, &text)?;
+        let frames = match config.frames {
+            Some(frames) => frames,
             None => discover_frames(dir)?,
         };
         if frames.is_empty() {
@@ -333,12 +364,12 @@ impl CaptureFolder {
         }
         Ok(CaptureFolder {
             dir: dir.to_path_buf(),
-            camera,
-            world_from_camera,
+            camera: config.camera,
+            world_from_camera: config.world_from_camera,
             frames,
-            color_pattern,
-            depth_pattern,
-            depth_scale,
+            color_pattern: config.color_pattern,
+            depth_pattern: config.depth_pattern,
+            depth_scale: config.depth_scale,
         })
     }
 

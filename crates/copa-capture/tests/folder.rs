@@ -134,6 +134,14 @@ fn npy_depth_in_metres_and_millimetres() {
     let err = read_depth(&p, 0.001).expect_err("3 channels");
     assert!(err.to_string().contains("shape"), "{err}");
 
+    // A version-2 header that claims 3 GB: an error, not an allocation (found by fuzzing).
+    let mut huge = b"\x93NUMPY\x02\x00".to_vec();
+    huge.extend_from_slice(&3_000_000_000u32.to_le_bytes());
+    huge.extend_from_slice(b"{'descr': '<f4'");
+    std::fs::write(&p, &huge).expect("write");
+    let err = read_depth(&p, 0.001).expect_err("huge header");
+    assert!(err.to_string().contains("truncated"), "{err}");
+
     std::fs::write(&p, b"not numpy").expect("write");
     assert!(matches!(
         read_depth(&p, 0.001),
