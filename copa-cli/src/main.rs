@@ -27,7 +27,6 @@ enum Command {
     /// Model task-relevant parts of a capture as vectors or surfaces (CoPa part modelling), and
     /// estimate the table plane.
     ModelParts(parts::ModelPartsArgs),
-    #[command(subcommand)]
 }
 
 fn main() -> ExitCode {
