@@ -45,7 +45,6 @@ pub fn infeasible(e: impl Into<anyhow::Error>) -> anyhow::Error {
 }
 
 /// Marks an error as a provider failure.
-#[allow(dead_code)] // for the VLM commands
 pub fn provider(e: impl Into<anyhow::Error>) -> anyhow::Error {
     anyhow::Error::new(ProviderFailure(e.into()))
 }

@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 
 mod exit;
 mod parts;
+mod vlm;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -27,6 +28,9 @@ enum Command {
     /// Model task-relevant parts of a capture as vectors or surfaces (CoPa part modelling), and
     /// estimate the table plane.
     ModelParts(parts::ModelPartsArgs),
+    /// VLM tools: check a provider, summarise a recorded transcript.
+    #[command(subcommand)]
+    Vlm(vlm::VlmCommand),
 }
 
 fn main() -> ExitCode {
@@ -50,5 +54,6 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::ModelParts(args) => parts::run(&args),
+        Command::Vlm(cmd) => vlm::run(&cmd),
     }
 }

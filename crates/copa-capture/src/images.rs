@@ -150,6 +150,17 @@ pub fn decode_depth_npy(path: &Path, bytes: &[u8], scale: f64) -> Result<DepthIm
             bytes.len()
         )));
     }
+    // Depth arrays have a flat header: one dict, one shape tuple, no lists. Rejecting anything else up
+    // front keeps nested brackets (structured dtypes) away from the header parser, whose backtracking
+    // is exponential in the nesting depth.
+    let header_start = if bytes[6] == 1 { 10 } else { 12 };
+    let header = &bytes[header_start..header_end];
+    let count_of = |c: u8| header.iter().filter(|&&b| b == c).count();
+    if count_of(b'[') > 0 || count_of(b'{') != 1 || count_of(b'(') > 1 {
+        return Err(npy_error(
+            "unsupported header: depth must be a plain (H, W) or (H, W, 1) array, not a structured dtype".into(),
+        ));
+    }
     let npy = npyz::NpyFile::new(bytes).map_err(|e| npy_error(format!("not a .npy file: {e}")))?;
     let shape: Vec<u64> = npy.shape().to_vec();
     let (h, w) = match shape.as_slice() {

@@ -142,6 +142,14 @@ fn npy_depth_in_metres_and_millimetres() {
     let err = read_depth(&p, 0.001).expect_err("huge header");
     assert!(err.to_string().contains("truncated"), "{err}");
 
+    // Deeply nested brackets in the header: refused at once (found by fuzzing: the header parser
+    // backtracks exponentially on them).
+    let mut nested = b"\x93NUMPY\x01\x00\x1f\x00{".to_vec();
+    nested.extend_from_slice(&[b'['; 30]);
+    std::fs::write(&p, &nested).expect("write");
+    let err = read_depth(&p, 0.001).expect_err("nested header");
+    assert!(err.to_string().contains("structured dtype"), "{err}");
+
     std::fs::write(&p, b"not numpy").expect("write");
     assert!(matches!(
         read_depth(&p, 0.001),
