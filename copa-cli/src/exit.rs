@@ -39,7 +39,6 @@ pub fn bad(e: impl Into<anyhow::Error>) -> anyhow::Error {
 }
 
 /// Marks an error as "no feasible answer".
-#[allow(dead_code)] // for the solver and planner commands
 pub fn infeasible(e: impl Into<anyhow::Error>) -> anyhow::Error {
     anyhow::Error::new(Infeasible(e.into()))
 }

@@ -10,6 +10,8 @@ use clap::{Parser, Subcommand};
 
 mod exit;
 mod parts;
+mod robot;
+mod solve;
 mod vlm;
 
 #[derive(Debug, Parser)]
@@ -28,6 +30,11 @@ enum Command {
     /// Model task-relevant parts of a capture as vectors or surfaces (CoPa part modelling), and
     /// estimate the table plane.
     ModelParts(parts::ModelPartsArgs),
+    /// Solve CoPa spatial constraints for the grasped object's motion and the resulting hand poses.
+    Solve(solve::SolveArgs),
+    /// Robot-model tools: fit collision spheres, forward and inverse kinematics.
+    #[command(subcommand)]
+    Robot(robot::RobotCommand),
     /// VLM tools: check a provider, summarise a recorded transcript.
     #[command(subcommand)]
     Vlm(vlm::VlmCommand),
@@ -54,6 +61,8 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::ModelParts(args) => parts::run(&args),
+        Command::Solve(args) => solve::run(&args),
+        Command::Robot(cmd) => robot::run(&cmd),
         Command::Vlm(cmd) => vlm::run(&cmd),
     }
 }

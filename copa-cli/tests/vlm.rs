@@ -25,10 +25,7 @@ fn serve(replies: Vec<(u16, String)>) -> (u16, Arc<Mutex<Vec<String>>>) {
             let Ok(mut stream) = stream else { continue };
             let mut buf = Vec::new();
             let mut chunk = [0u8; 4096];
-            loop {
-                let Ok(n) = stream.read(&mut chunk) else {
-                    break;
-                };
+            while let Ok(n) = stream.read(&mut chunk) {
                 if n == 0 {
                     break;
                 }
