@@ -36,7 +36,11 @@ pub fn percentile(xs: &[f64], p: f64) -> f64 {
 
 /// Mean of a sample (0 for an empty one).
 pub fn mean(xs: &[f64]) -> f64 {
-    if xs.is_empty() { 0.0 } else { xs.iter().sum::<f64>() / xs.len() as f64 }
+    if xs.is_empty() {
+        0.0
+    } else {
+        xs.iter().sum::<f64>() / xs.len() as f64
+    }
 }
 
 /// A Python virtual environment under `target/bench-venv` with `packages` installed from PyPI
@@ -56,7 +60,13 @@ pub fn python_env(packages: &[&str]) -> Result<PathBuf> {
         }
     }
     let status = Command::new(&python)
-        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check"])
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+        ])
         .args(packages)
         .status()
         .context("running pip")?;
@@ -77,7 +87,11 @@ pub fn run_python(python: &Path, script: &Path, args: &[&str]) -> Result<String>
         .output()
         .with_context(|| format!("running {}", script.display()))?;
     if !out.status.success() {
-        bail!("{} failed:\n{}", script.display(), String::from_utf8_lossy(&out.stderr));
+        bail!(
+            "{} failed:\n{}",
+            script.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     Ok(String::from_utf8_lossy(&out.stdout).into_owned())
 }

@@ -12,8 +12,14 @@ mod solver;
 
 /// The benchmarks by name, with a one-line description.
 const BENCHES: &[(&str, &str)] = &[
-    ("solver", "SE(3) constraint solve: LM on SE(3) vs scipy trust-constr"),
-    ("kinematics", "Panda FK, Jacobian and IK vs Pinocchio (same URDF)"),
+    (
+        "solver",
+        "SE(3) constraint solve: LM on SE(3) vs scipy trust-constr",
+    ),
+    (
+        "kinematics",
+        "Panda FK, Jacobian and IK vs Pinocchio (same URDF)",
+    ),
 ];
 
 fn run(name: &str, args: &[String]) -> anyhow::Result<()> {
@@ -26,7 +32,11 @@ fn run(name: &str, args: &[String]) -> anyhow::Result<()> {
 }
 
 fn names() -> String {
-    BENCHES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+    BENCHES
+        .iter()
+        .map(|(n, _)| *n)
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 fn main() -> ExitCode {
