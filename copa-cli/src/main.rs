@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 
 mod exit;
 mod parts;
+mod perceive;
 mod robot;
 mod solve;
 mod vlm;
@@ -30,6 +31,8 @@ enum Command {
     /// Model task-relevant parts of a capture as vectors or surfaces (CoPa part modelling), and
     /// estimate the table plane.
     ModelParts(parts::ModelPartsArgs),
+    /// Segment objects and parts, draw Set-of-Mark images and propose grasps for a capture frame.
+    Perceive(perceive::PerceiveArgs),
     /// Solve CoPa spatial constraints for the grasped object's motion and the resulting hand poses.
     Solve(solve::SolveArgs),
     /// Robot-model tools: fit collision spheres, forward and inverse kinematics.
@@ -61,6 +64,7 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::ModelParts(args) => parts::run(&args),
+        Command::Perceive(args) => perceive::run(&args),
         Command::Solve(args) => solve::run(&args),
         Command::Robot(cmd) => robot::run(&cmd),
         Command::Vlm(cmd) => vlm::run(&cmd),

@@ -8,18 +8,17 @@ use std::process::ExitCode;
 
 mod common;
 mod kinematics;
+mod perception;
 mod solver;
 
 /// The benchmarks by name, with a one-line description.
 const BENCHES: &[(&str, &str)] = &[
     (
-        "solver",
-        "SE(3) constraint solve: LM on SE(3) vs scipy trust-constr",
+        "perception",
+        "segmentation, Set-of-Mark and grasps on the real frames vs Open3D plane + DBSCAN",
     ),
-    (
-        "kinematics",
-        "Panda FK, Jacobian and IK vs Pinocchio (same URDF)",
-    ),
+    ("solver", "SE(3) constraint solve: LM on SE(3) vs scipy trust-constr"),
+    ("kinematics", "Panda FK, Jacobian and IK vs Pinocchio (same URDF)"),
 ];
 
 fn run(name: &str, args: &[String]) -> anyhow::Result<()> {
@@ -27,16 +26,13 @@ fn run(name: &str, args: &[String]) -> anyhow::Result<()> {
     match name {
         "solver" => solver::run(args),
         "kinematics" => kinematics::run(args),
+        "perception" => perception::run(args),
         _ => anyhow::bail!("unknown benchmark {name:?}; known: {}", names()),
     }
 }
 
 fn names() -> String {
-    BENCHES
-        .iter()
-        .map(|(n, _)| *n)
-        .collect::<Vec<_>>()
-        .join(", ")
+    BENCHES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
 }
 
 fn main() -> ExitCode {

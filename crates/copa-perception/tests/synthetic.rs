@@ -1,0 +1,631 @@
+//! Segmentation, Set-of-Mark, grasps and imports on synthetic scenes with known geometry.
+
+use copa_geom::camera::PinholeCamera;
+use copa_geom::cloud::OrganizedCloud;
+use copa_geom::mask::Mask;
+use copa_geom::synthetic::{Object, Rendering, Scene, Shape, look_at, render};
+use copa_perception::arm::{arm_mask, drop_arm_segments};
+use copa_perception::grasp::{
+    AntipodalSampler, FilterSettings, Grasp, GraspInput, GraspProposer, PandaHand, check_grasp,
+    decode_graspnet_npy, filter_by_mask,
+};
+use copa_perception::import::{
+    counts_to_mask, decode_coco_rle, decode_label_image, decode_rle_string, encode_rle_string,
+    mask_to_counts,
+};
+use copa_perception::segment::{ObjectSegmenter, PartSegmenter, SceneInput, Segment, Segmenter};
+use copa_perception::som::{Crop, SomSettings, draw_marks, number_segments};
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3};
+
+const HANDLE: u32 = 4;
+const HEAD: u32 = 5;
+
+struct Fixture {
+    camera: PinholeCamera,
+    pose: Isometry3<f64>,
+    r: Rendering,
+    cloud: OrganizedCloud,
+    rgb: image::RgbImage,
+}
+
+impl Fixture {
+    fn input(&self) -> SceneInput<'_> {
+        SceneInput {
+            rgb: &self.rgb,
+            cloud: &self.cloud,
+            viewpoint: Point3::from(self.pose.translation.vector),
+            region: None,
+        }
+    }
+}
+
+fn table() -> Object {
+    Object {
+        shape: Shape::Plane {
+            point: Point3::origin(),
+            normal: Unit::new_normalize(Vector3::z()),
+        },
+        label: 1,
+        colour: [110, 190, 60],
+    }
+}
+
+fn cuboid(label: u32, c: [f64; 3], half: [f64; 3], yaw: f64, colour: [u8; 3]) -> Object {
+    Object {
+        shape: Shape::Cuboid {
+            pose: Isometry3::new(Vector3::new(c[0], c[1], c[2]), Vector3::z() * yaw),
+            half_extents: Vector3::new(half[0], half[1], half[2]),
+        },
+        label,
+        colour,
+    }
+}
+
+/// A box, an upright can, a ball and a hammer (round handle along x, taller box head).
+fn scene() -> Scene {
+    let handle_pose = Isometry3::from_parts(
+        Translation3::new(0.0, -0.08, 0.012),
+        UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2),
+    );
+    Scene {
+        objects: vec![
+            table(),
+            cuboid(
+                2,
+                [-0.13, 0.06, 0.03],
+                [0.03, 0.025, 0.03],
+                0.3,
+                [210, 40, 40],
+            ),
+            Object {
+                shape: Shape::Cylinder {
+                    pose: Isometry3::translation(0.11, 0.08, 0.04),
+                    radius: 0.025,
+                    half_length: 0.04,
+                },
+                label: 3,
+                colour: [40, 60, 210],
+            },
+            Object {
+                shape: Shape::Cylinder {
+                    pose: handle_pose,
+                    radius: 0.012,
+                    half_length: 0.08,
+                },
+                label: HANDLE,
+                colour: [150, 100, 50],
+            },
+            cuboid(
+                HEAD,
+                [0.09, -0.08, 0.025],
+                [0.015, 0.045, 0.025],
+                0.0,
+                [150, 100, 50],
+            ),
+            Object {
+                shape: Shape::Sphere {
+                    centre: Point3::new(-0.12, -0.1, 0.03),
+                    radius: 0.03,
+                },
+                label: 6,
+                colour: [230, 200, 40],
+            },
+        ],
+    }
+}
+
+fn fixture(scene: &Scene) -> Fixture {
+    let camera = PinholeCamera::new(320, 240, 300.0, 300.0, 159.5, 119.5).expect("camera");
+    let pose = look_at(
+        &Point3::new(0.0, -0.3, 0.6),
+        &Point3::new(0.0, 0.0, 0.0),
+        &Vector3::z(),
+    );
+    let r = render(scene, &camera, &pose);
+    let cloud = OrganizedCloud::from_depth(&r.depth, &camera, &pose).expect("cloud");
+    let rgb = image::RgbImage::from_fn(320, 240, |u, v| image::Rgb(r.rgb[(v * 320 + u) as usize]));
+    Fixture {
+        camera,
+        pose,
+        r,
+        cloud,
+        rgb,
+    }
+}
+
+fn iou(a: &Mask, b: &Mask) -> f64 {
+    let i = a.and(b).count() as f64;
+    let u = a.or(b).count() as f64;
+    if u == 0.0 { 0.0 } else { i / u }
+}
+
+fn best(segments: &[Segment], truth: &Mask) -> (usize, f64) {
+    segments
+        .iter()
+        .enumerate()
+        .map(|(k, s)| (k, iou(&s.mask, truth)))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .expect("at least one segment")
+}
+
+#[test]
+fn every_object_is_found() {
+    let f = fixture(&scene());
+    let seg = ObjectSegmenter::default()
+        .segment_scene(&f.input())
+        .expect("segmentation");
+    let table = seg.table.expect("table");
+    assert!(
+        table.plane.normal.z > 0.99,
+        "table normal {:?}",
+        table.plane.normal
+    );
+    assert_eq!(
+        seg.objects.len(),
+        4,
+        "objects: {:?}",
+        seg.objects.iter().map(|s| s.pixels).collect::<Vec<_>>()
+    );
+    let hammer = f.r.mask(HANDLE).or(&f.r.mask(HEAD));
+    let mut matched = Vec::new();
+    for (name, truth) in [
+        ("box", f.r.mask(2)),
+        ("can", f.r.mask(3)),
+        ("hammer", hammer),
+        ("ball", f.r.mask(6)),
+    ] {
+        let (k, score) = best(&seg.objects, &truth);
+        println!("{name}: object {k} IoU {score:.3}");
+        assert!(score > 0.85, "{name}: IoU {score}");
+        matched.push(k);
+    }
+    matched.sort_unstable();
+    matched.dedup();
+    assert_eq!(matched.len(), 4, "each object has its own segment");
+    // Largest first.
+    assert!(seg.objects.windows(2).all(|w| w[0].pixels >= w[1].pixels));
+}
+
+#[test]
+fn touching_objects_of_different_colour_are_split() {
+    let scene = Scene {
+        objects: vec![
+            table(),
+            cuboid(
+                2,
+                [-0.03, 0.0, 0.03],
+                [0.03, 0.04, 0.03],
+                0.0,
+                [220, 40, 40],
+            ),
+            cuboid(3, [0.03, 0.0, 0.03], [0.03, 0.04, 0.03], 0.0, [40, 60, 220]),
+        ],
+    };
+    let f = fixture(&scene);
+    let objects = ObjectSegmenter::default()
+        .segment(&f.input())
+        .expect("segments");
+    assert_eq!(objects.len(), 2);
+    for label in [2, 3] {
+        let (_, score) = best(&objects, &f.r.mask(label));
+        assert!(score > 0.85, "box {label}: IoU {score}");
+    }
+    // Without the colour split, depth alone cannot tell them apart.
+    let plain = ObjectSegmenter::new(copa_perception::segment::ObjectSettings {
+        colour_split: false,
+        ..Default::default()
+    })
+    .expect("settings");
+    assert_eq!(plain.segment(&f.input()).expect("segments").len(), 1);
+}
+
+#[test]
+fn hammer_handle_and_head_are_separate_parts() {
+    let f = fixture(&scene());
+    let hammer = f.r.mask(HANDLE).or(&f.r.mask(HEAD));
+    let input = SceneInput {
+        region: Some(&hammer),
+        ..f.input()
+    };
+    let parts = PartSegmenter::default().segment(&input).expect("parts");
+    println!(
+        "parts: {:?}",
+        parts.iter().map(|p| p.pixels).collect::<Vec<_>>()
+    );
+    assert!(
+        parts.len() >= 2 && parts.len() <= 3,
+        "{} parts",
+        parts.len()
+    );
+    let (kh, handle) = best(&parts, &f.r.mask(HANDLE));
+    let (kd, head) = best(&parts, &f.r.mask(HEAD));
+    println!("handle IoU {handle:.3}, head IoU {head:.3}");
+    assert_ne!(kh, kd, "handle and head fell into one part");
+    assert!(handle > 0.75 && head > 0.75, "handle {handle}, head {head}");
+    // A single convex object stays whole.
+    let ball = f.r.mask(6);
+    let parts = PartSegmenter::default()
+        .segment(&SceneInput {
+            region: Some(&ball),
+            ..f.input()
+        })
+        .expect("parts");
+    assert_eq!(parts.len(), 1);
+}
+
+#[test]
+fn antipodal_grasps_are_collision_free_and_close_on_the_object() {
+    let f = fixture(&scene());
+    let hand = PandaHand::default();
+    let sampler = AntipodalSampler::default();
+    for label in [2, 3, 6, HANDLE] {
+        let target = if label == HANDLE {
+            f.r.mask(HANDLE).or(&f.r.mask(HEAD))
+        } else {
+            f.r.mask(label)
+        };
+        let input = GraspInput {
+            cloud: &f.cloud,
+            camera: &f.camera,
+            world_from_camera: f.pose,
+            target: &target,
+            up: Vector3::z(),
+        };
+        let grasps = sampler.propose(&input).expect("grasps");
+        assert!(!grasps.is_empty(), "no grasp on object {label}");
+        assert!(grasps.windows(2).all(|w| w[0].score >= w[1].score));
+        for g in grasps.iter().take(10) {
+            let check = check_grasp(g, &hand, &input).expect("check");
+            assert_eq!(check.collisions, 0, "object {label}: {check:?}");
+            assert!(check.target_between >= 10, "object {label}: {check:?}");
+            assert!(g.width <= 0.08 + 1e-12 && g.width > 0.0);
+            // Hand frame is right-handed and orthonormal.
+            let r = g.world_from_hand.rotation.to_rotation_matrix();
+            assert!((r.matrix().determinant() - 1.0).abs() < 1e-9);
+            // Approach points down into the table, not up.
+            assert!(g.approach().z < -0.5, "approach {:?}", g.approach());
+        }
+    }
+    // Same seed, same grasps.
+    let target = f.r.mask(3);
+    let input = GraspInput {
+        cloud: &f.cloud,
+        camera: &f.camera,
+        world_from_camera: f.pose,
+        target: &target,
+        up: Vector3::z(),
+    };
+    assert_eq!(
+        sampler.propose(&input).expect("a"),
+        sampler.propose(&input).expect("b")
+    );
+}
+
+#[test]
+fn an_object_wider_than_the_hand_gets_no_grasp() {
+    let scene = Scene {
+        objects: vec![
+            table(),
+            cuboid(2, [0.0, 0.0, 0.05], [0.09, 0.09, 0.05], 0.0, [200, 50, 50]),
+        ],
+    };
+    let f = fixture(&scene);
+    let target = f.r.mask(2);
+    let input = GraspInput {
+        cloud: &f.cloud,
+        camera: &f.camera,
+        world_from_camera: f.pose,
+        target: &target,
+        up: Vector3::z(),
+    };
+    let grasps = AntipodalSampler::default().propose(&input).expect("grasps");
+    assert!(grasps.is_empty(), "{} grasps on an 18 cm box", grasps.len());
+}
+
+#[test]
+fn set_of_mark_numbers_by_area_at_the_deepest_point() {
+    let f = fixture(&scene());
+    let objects = ObjectSegmenter::default()
+        .segment(&f.input())
+        .expect("segments");
+    let marks = number_segments(&objects);
+    assert_eq!(marks.len(), objects.len());
+    assert!(marks.windows(2).all(|w| w[0].pixels >= w[1].pixels));
+    assert_eq!(marks[0].number, 1);
+    let img = draw_marks(&f.rgb, &marks, &SomSettings::default()).expect("drawn");
+    for m in &marks {
+        assert!(
+            m.mask.get(m.anchor.0, m.anchor.1),
+            "anchor outside its mask"
+        );
+        // White digit pixels sit in a box near the anchor.
+        let (u, v) = (m.anchor.0 as i64, m.anchor.1 as i64);
+        let white = (-8..=8)
+            .flat_map(|dv| (-8..=8).map(move |du| (u + du, v + dv)))
+            .filter(|&(x, y)| x >= 0 && y >= 0 && x < 320 && y < 240)
+            .filter(|&(x, y)| img.get_pixel(x as u32, y as u32).0 == [255, 255, 255])
+            .count();
+        assert!(white > 5, "mark {} has no number", m.number);
+        // The tint changed a pixel deep inside the mask but kept it close to the original.
+        let deep = m.mask.erode(9);
+        if let Some((du, dv)) = deep
+            .pixels()
+            .find(|&(a, b)| (a as i64 - u).abs() > 12 || (b as i64 - v).abs() > 12)
+        {
+            let (a, b) = (
+                f.rgb.get_pixel(du as u32, dv as u32).0,
+                img.get_pixel(du as u32, dv as u32).0,
+            );
+            assert_ne!(a, b);
+            assert!(
+                a.iter()
+                    .zip(b)
+                    .all(|(x, y)| (i32::from(*x) - i32::from(y)).abs() < 90)
+            );
+        }
+    }
+}
+
+#[test]
+fn crop_with_margin_maps_back() {
+    let mut m = Mask::new(100, 80);
+    for v in 20..40 {
+        for u in 30..80 {
+            m.set(u, v, true);
+        }
+    }
+    let crop = Crop::around(&m, 0.1).expect("crop");
+    assert_eq!(
+        (crop.u0, crop.v0, crop.width, crop.height),
+        (25, 18, 60, 24)
+    );
+    let inner = crop.mask(&m);
+    assert_eq!(inner.count(), m.count());
+    assert_eq!(crop.uncrop(&inner, 100, 80), m);
+    let p = nalgebra::Point2::new(3.0, 4.0);
+    assert_eq!(crop.from_full(crop.to_full(p)), p);
+    // Clamped at the image border.
+    let corner = Mask::from_fn(100, 80, |u, v| u < 10 && v < 10);
+    let c = Crop::around(&corner, 0.5).expect("crop");
+    assert_eq!((c.u0, c.v0, c.width, c.height), (0, 0, 15, 15));
+}
+
+#[test]
+fn coco_rle_round_trips_and_decodes_known_counts() {
+    // 3 rows x 2 columns; column-major pixels: (0,0) (0,1) (0,2) (1,0) (1,1) (1,2) as (u, v).
+    let m = counts_to_mask(2, 3, &[1, 2, 3]).expect("mask");
+    let set: Vec<(usize, usize)> = m.pixels().collect();
+    assert_eq!(set, vec![(0, 1), (0, 2)]);
+    for seed in 0..20u64 {
+        let mask = Mask::from_fn(37, 23, |u, v| {
+            ((u as u64 * 31 + v as u64 * 17 + seed * 7) % 11) < 4 || (u + v) % 9 == 0
+        });
+        let counts = mask_to_counts(&mask);
+        let text = encode_rle_string(&counts);
+        assert_eq!(decode_rle_string(&text).expect("decoded"), counts);
+        let json = format!(
+            r#"[{{"segmentation": {{"size": [23, 37], "counts": "{}"}}, "area": 1, "predicted_iou": 0.9}}]"#,
+            text.replace('\\', "\\\\")
+        );
+        let segs = decode_coco_rle(std::path::Path::new("masks.json"), &json).expect("coco");
+        assert_eq!(segs.len(), 1);
+        assert_eq!(segs[0].mask, mask);
+    }
+    // A string written by the COCO tools for a 4x4 mask with a 2x2 square in the middle.
+    let square = Mask::from_fn(4, 4, |u, v| (1..3).contains(&u) && (1..3).contains(&v));
+    assert_eq!(mask_to_counts(&square), vec![5, 2, 2, 2, 5]);
+    assert_eq!(encode_rle_string(&[5, 2, 2, 2, 5]), "52203");
+    // Errors name the annotation.
+    let bad = r#"{"annotations": [{"segmentation": {"size": [2, 2], "counts": [1, 9]}}]}"#;
+    let e = decode_coco_rle(std::path::Path::new("bad.json"), bad).expect_err("too many pixels");
+    assert!(e.to_string().contains("annotation 0"), "{e}");
+    let poly = r#"[{"segmentation": [[0, 0, 1, 0, 1, 1]]}]"#;
+    assert!(decode_coco_rle(std::path::Path::new("p.json"), poly).is_err());
+}
+
+#[test]
+fn label_png_gives_one_segment_per_label() {
+    let img = image::GrayImage::from_fn(8, 6, |u, _| {
+        image::Luma([if u < 3 {
+            0
+        } else if u < 5 {
+            7
+        } else {
+            9
+        }])
+    });
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .expect("png");
+    let segs = decode_label_image(std::path::Path::new("labels.png"), &bytes).expect("labels");
+    assert_eq!(segs.len(), 2);
+    assert_eq!((segs[0].name.as_str(), segs[0].pixels), ("label_7", 12));
+    assert_eq!((segs[1].name.as_str(), segs[1].pixels), ("label_9", 18));
+    assert!(decode_label_image(std::path::Path::new("x.png"), b"not a png").is_err());
+}
+
+fn npy_bytes(rows: &[[f32; 17]]) -> Vec<u8> {
+    let mut header = format!(
+        "{{'descr': '<f4', 'fortran_order': False, 'shape': ({}, 17), }}",
+        rows.len()
+    );
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend((header.len() as u16).to_le_bytes());
+    out.extend(header.as_bytes());
+    for r in rows {
+        for x in r {
+            out.extend(x.to_le_bytes());
+        }
+    }
+    out
+}
+
+#[test]
+fn graspnet_import_converts_to_the_hand_frame() {
+    // GraspNet: approach = camera z (x column), closing = camera x (y column).
+    let r = [[0.0f32, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]];
+    let mut row = [0.0f32; 17];
+    row[0] = 0.7;
+    row[1] = 0.05;
+    row[2] = 0.02;
+    row[3] = 0.03;
+    for i in 0..3 {
+        for j in 0..3 {
+            row[4 + 3 * i + j] = r[i][j];
+        }
+    }
+    row[13..16].copy_from_slice(&[0.1, 0.0, 0.5]);
+    row[16] = 3.0;
+    let world_from_camera = Isometry3::new(
+        Vector3::new(0.0, 0.0, 1.0),
+        Vector3::new(std::f64::consts::PI, 0.0, 0.0),
+    );
+    let grasps = decode_graspnet_npy(
+        std::path::Path::new("g.npy"),
+        &npy_bytes(&[row]),
+        &world_from_camera,
+    )
+    .expect("grasps");
+    assert_eq!(grasps.len(), 1);
+    let g = &grasps[0];
+    assert_eq!(g.object_id, Some(3));
+    assert!((g.score - 0.7).abs() < 1e-6 && (g.width - 0.05).abs() < 1e-6);
+    let approach_camera = Vector3::z();
+    let closing_camera = Vector3::x();
+    assert!((g.approach() - world_from_camera.rotation * approach_camera).norm() < 1e-6);
+    assert!((g.closing() - world_from_camera.rotation * closing_camera).norm() < 1e-6);
+    // TCP = grasp point + depth along the approach.
+    let tcp_camera = Point3::new(0.1, 0.0, 0.53);
+    assert!((g.centre() - world_from_camera * tcp_camera).norm() < 1e-6);
+    // Malformed input is an error, not a panic.
+    let mut bad = row;
+    bad[4] = 2.0;
+    assert!(
+        decode_graspnet_npy(
+            std::path::Path::new("g.npy"),
+            &npy_bytes(&[bad]),
+            &world_from_camera
+        )
+        .is_err()
+    );
+    let bytes = npy_bytes(&[row]);
+    assert!(
+        decode_graspnet_npy(
+            std::path::Path::new("g.npy"),
+            &bytes[..bytes.len() - 4],
+            &world_from_camera
+        )
+        .is_err()
+    );
+}
+
+fn grasp_at(x: f64, y: f64, score: f64) -> Grasp {
+    Grasp {
+        world_from_hand: Isometry3::from_parts(
+            Translation3::new(x, y, 0.0),
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_axis_angle(
+                &Vector3::x_axis(),
+                std::f64::consts::PI,
+            )),
+        ),
+        width: 0.04,
+        score,
+        object_id: None,
+    }
+}
+
+#[test]
+fn filtering_dilates_until_five_survive() {
+    let camera = PinholeCamera::new(100, 100, 100.0, 100.0, 49.5, 49.5).expect("camera");
+    // Looking straight down from 1 m: 1 pixel = 1 cm at the table.
+    let world_from_camera = look_at(
+        &Point3::new(0.0, 0.0, 1.0),
+        &Point3::origin(),
+        &Vector3::y(),
+    );
+    let mask = Mask::from_fn(100, 100, |u, v| {
+        (48..=51).contains(&u) && (48..=51).contains(&v)
+    });
+    let grasps: Vec<Grasp> = (0..8)
+        .map(|k| {
+            grasp_at(
+                -0.005 + 0.01 * (k as f64 - 1.0) * if k % 2 == 0 { 1.0 } else { -1.0 },
+                0.0,
+                k as f64 / 10.0,
+            )
+        })
+        .collect();
+    let sel = filter_by_mask(
+        &grasps,
+        &mask,
+        &camera,
+        &world_from_camera,
+        &FilterSettings::default(),
+    );
+    assert!(sel.kept.len() >= 5, "{sel:?}");
+    assert!(sel.dilations >= 1, "{sel:?}");
+    let best = sel.best.expect("best");
+    assert!(
+        sel.kept
+            .iter()
+            .all(|&k| grasps[k].score <= grasps[best].score)
+    );
+    // With enough grasps inside, no dilation happens.
+    let inside: Vec<Grasp> = (0..6).map(|k| grasp_at(-0.005, 0.0, k as f64)).collect();
+    let sel = filter_by_mask(
+        &inside,
+        &mask,
+        &camera,
+        &world_from_camera,
+        &FilterSettings::default(),
+    );
+    assert_eq!((sel.kept.len(), sel.dilations, sel.best), (6, 0, Some(5)));
+}
+
+#[test]
+fn arm_spheres_mask_their_pixels_and_drop_arm_segments() {
+    let camera = PinholeCamera::new(100, 100, 100.0, 100.0, 49.5, 49.5).expect("camera");
+    let world_from_camera = look_at(
+        &Point3::new(0.0, 0.0, 1.0),
+        &Point3::origin(),
+        &Vector3::y(),
+    );
+    let arm = arm_mask(
+        &[(Point3::new(0.0, 0.0, 0.5), 0.05)],
+        &camera,
+        &world_from_camera,
+        None,
+        0.01,
+    );
+    // Radius 0.05 at 0.5 m: about 10 pixels.
+    assert!(arm.get(50, 50) && arm.get(58, 50) && !arm.get(62, 50) && !arm.get(50, 65));
+    // Hidden behind a nearer surface: no arm pixels.
+    let depth = vec![0.2f32; 10_000];
+    assert!(
+        arm_mask(
+            &[(Point3::new(0.0, 0.0, 0.5), 0.05)],
+            &camera,
+            &world_from_camera,
+            Some(&depth),
+            0.01
+        )
+        .is_empty()
+    );
+    let on_arm = Segment::new(
+        "arm",
+        Mask::from_fn(100, 100, |u, v| {
+            (45..55).contains(&u) && (45..55).contains(&v)
+        }),
+    );
+    let off_arm = Segment::new("cup", Mask::from_fn(100, 100, |u, v| u < 10 && v < 10));
+    let kept = drop_arm_segments(vec![on_arm, off_arm], &arm, 0.5);
+    assert_eq!(kept.len(), 1);
+    assert_eq!(kept[0].name, "cup");
+}
