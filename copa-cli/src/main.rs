@@ -8,6 +8,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod capture;
 mod exit;
 mod parts;
 mod perceive;
@@ -38,6 +39,9 @@ enum Command {
     /// Robot-model tools: fit collision spheres, forward and inverse kinematics.
     #[command(subcommand)]
     Robot(robot::RobotCommand),
+    /// Capture tools: inspect MCAP files and capture folders, convert between them.
+    #[command(subcommand)]
+    Capture(capture::CaptureCommand),
     /// VLM tools: check a provider, summarise a recorded transcript.
     #[command(subcommand)]
     Vlm(vlm::VlmCommand),
@@ -67,6 +71,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Perceive(args) => perceive::run(&args),
         Command::Solve(args) => solve::run(&args),
         Command::Robot(cmd) => robot::run(&cmd),
+        Command::Capture(cmd) => capture::run(&cmd),
         Command::Vlm(cmd) => vlm::run(&cmd),
     }
 }

@@ -33,7 +33,7 @@ pub struct SolveArgs {
     /// the table and the current hand pose.
     #[arg(long, value_name = "FILE")]
     elements: PathBuf,
-    /// Constraints: the VLM's text (<Start Constraint> ... blocks) or the JSON form (a `.json`
+    /// Constraints: the VLM's text (`<Start Constraint>` ... blocks) or the JSON form (a `.json`
     /// file).
     #[arg(long, value_name = "FILE")]
     constraints: PathBuf,
