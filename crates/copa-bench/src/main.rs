@@ -17,8 +17,14 @@ const BENCHES: &[(&str, &str)] = &[
         "perception",
         "segmentation, Set-of-Mark and grasps on the real frames vs Open3D plane + DBSCAN",
     ),
-    ("solver", "SE(3) constraint solve: LM on SE(3) vs scipy trust-constr"),
-    ("kinematics", "Panda FK, Jacobian and IK vs Pinocchio (same URDF)"),
+    (
+        "solver",
+        "SE(3) constraint solve: LM on SE(3) vs scipy trust-constr",
+    ),
+    (
+        "kinematics",
+        "Panda FK, Jacobian and IK vs Pinocchio (same URDF)",
+    ),
 ];
 
 fn run(name: &str, args: &[String]) -> anyhow::Result<()> {
@@ -32,7 +38,11 @@ fn run(name: &str, args: &[String]) -> anyhow::Result<()> {
 }
 
 fn names() -> String {
-    BENCHES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+    BENCHES
+        .iter()
+        .map(|(n, _)| *n)
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 fn main() -> ExitCode {
