@@ -1,0 +1,318 @@
+//! Task-oriented grasping, `P0 = f(instruction, O0)`: the VLM picks the object on a Set-of-Mark
+//! image of the view, then the part on a marked crop of that object; grasps proposed on the
+//! object are kept when their centre falls inside the part (the mask dilated when fewer than five
+//! survive), and the best one is the grasp pose P0.
+
+use std::time::Instant;
+
+use copa_geom::mask::Mask;
+use copa_perception::grasp::{
+    AntipodalSampler, AntipodalSettings, FilterSettings, Grasp, GraspInput, GraspProposer,
+    filter_by_mask,
+};
+use copa_perception::segment::{ObjectSettings, PartSettings, Table};
+use copa_perception::som::SomSettings;
+use copa_vlm::{Blocking, Vlm, prompts};
+use nalgebra::{Isometry3, Translation3, Vector3};
+
+use crate::error::{PipelineError, Stage};
+use crate::grounding::{GroundingSettings, ObjectMarks, object_marks, part_marks};
+use crate::trace::{Trace, ask, png_image};
+use crate::view::View;
+
+/// Settings of the grasping module.
+#[derive(Debug, Clone)]
+pub struct GraspSettings {
+    /// Object segmentation.
+    pub objects: ObjectSettings,
+    /// Part segmentation.
+    pub parts: PartSettings,
+    /// Merging of touching pieces into objects.
+    pub grounding: GroundingSettings,
+    /// Set-of-Mark drawing.
+    pub som: SomSettings,
+    /// Margin of the part-level crop around the object, as a fraction of its size.
+    pub crop_margin: f64,
+    /// The grasp sampler.
+    pub sampler: AntipodalSettings,
+    /// The part filter (dilate and retry while fewer than five survive).
+    pub filter: FilterSettings,
+    /// How far the pre-grasp pose backs off along the approach, metres.
+    pub pre_grasp_distance: f64,
+    /// How far the hand lifts the object after closing, metres (world z).
+    pub lift_distance: f64,
+    /// Coarse-to-fine grounding (object first, then its parts on a crop); off, the part is chosen
+    /// directly among the parts of every object on the whole image (the paper's ablation).
+    pub coarse_to_fine: bool,
+}
+
+impl Default for GraspSettings {
+    fn default() -> Self {
+        GraspSettings {
+            objects: ObjectSettings::default(),
+            parts: PartSettings::default(),
+            grounding: GroundingSettings::default(),
+            som: SomSettings::default(),
+            crop_margin: 0.15,
+            sampler: AntipodalSettings::default(),
+            filter: FilterSettings::default(),
+            pre_grasp_distance: 0.10,
+            lift_distance: 0.10,
+            coarse_to_fine: true,
+        }
+    }
+}
+
+impl GraspSettings {
+    /// The same settings with every random choice seeded by `seed`.
+    #[must_use]
+    pub fn seeded(mut self, seed: u64) -> Self {
+        self.objects.ransac.seed = seed;
+        self.sampler.seed = seed;
+        self
+    }
+}
+
+/// The grasp P0 and how it was chosen.
+#[derive(Debug, Clone)]
+pub struct GraspOutcome {
+    /// The object's mark number on the object-level image.
+    pub object: usize,
+    /// The object's segment name.
+    pub object_name: String,
+    /// The object's pixels.
+    pub object_mask: Mask,
+    /// The chosen part's mark number on the part-level image.
+    pub part: usize,
+    /// The chosen part's segment name.
+    pub part_name: String,
+    /// The chosen part's pixels (full image).
+    pub part_mask: Mask,
+    /// The table under the objects, when found.
+    pub table: Option<Table>,
+    /// The grasp P0.
+    pub grasp: Grasp,
+    /// Every grasp proposed on the object, best first.
+    pub candidates: Vec<Grasp>,
+    /// How many candidates fell inside the part (after the dilations).
+    pub kept: usize,
+    /// Dilations of the part mask needed.
+    pub dilations: usize,
+    /// The pre-grasp pose: P0 backed off along its approach.
+    pub pre_grasp: Isometry3<f64>,
+    /// The lift pose: P0 raised along world z.
+    pub lift: Isometry3<f64>,
+}
+
+impl GraspOutcome {
+    /// The table's upward unit normal (world z without a table).
+    #[must_use]
+    pub fn up(&self) -> Vector3<f64> {
+        table_up(self.table.as_ref())
+    }
+}
+
+pub(crate) fn table_up(table: Option<&Table>) -> Vector3<f64> {
+    table.map_or_else(Vector3::z, |t| {
+        let n = t.plane.normal.into_inner();
+        if n.z < 0.0 { -n } else { n }
+    })
+}
+
+/// Runs the grasping module on one view (see the [module docs](self)).
+///
+/// # Errors
+/// [`PipelineError::NothingFound`] when the view holds no object, [`PipelineError::Vlm`] when
+/// the model fails or answers unusably twice, [`PipelineError::NoGrasp`] when no grasp survives
+/// the part filter, [`PipelineError::Component`] for invalid settings.
+pub fn task_oriented_grasp<V: Vlm>(
+    vlm: &Blocking<V>,
+    instruction: &str,
+    view: &View,
+    settings: &GraspSettings,
+    trace: &mut Trace,
+) -> Result<GraspOutcome, PipelineError> {
+    let t = Instant::now();
+    let objects = object_marks(
+        view,
+        &settings.objects,
+        &settings.grounding,
+        &settings.som,
+        Stage::GraspObject,
+    )?;
+    let (object, part, part_mask) = if settings.coarse_to_fine {
+        let object = ask_object(vlm, instruction, &objects, trace)?;
+        trace.time(Stage::GraspObject, t);
+        let t = Instant::now();
+        if objects.get(object).is_none() {
+            return Err(missing_mark(Stage::GraspObject, object));
+        }
+        let parts = part_marks(
+            view,
+            objects.pieces_of(object),
+            &settings.parts,
+            &settings.som,
+            settings.crop_margin,
+            Stage::GraspPart,
+        )?;
+        let file = format!("grasp_parts_{object}.png");
+        let image = png_image(&parts.image)?;
+        trace.image(Stage::GraspPart, file.clone(), parts.image.clone());
+        let q = prompts::grasp_part(
+            instruction,
+            &format!("object {object}"),
+            &image,
+            count(parts.parts.len()),
+        )
+        .map_err(|source| PipelineError::Vlm {
+            stage: Stage::GraspPart,
+            source,
+        })?;
+        let answer = ask(vlm, trace, Stage::GraspPart, &q, &[file])?;
+        let part = first_label(&answer.labels, Stage::GraspPart)?;
+        let mask = parts
+            .mask(part)
+            .ok_or_else(|| missing_mark(Stage::GraspPart, part))?
+            .clone();
+        trace.time(Stage::GraspPart, t);
+        (object, part, mask)
+    } else {
+        // The ablation: every object's parts at once on the whole image.
+        let all: Vec<_> = objects.pieces.iter().flatten().cloned().collect();
+        let parts = part_marks(
+            view,
+            &all,
+            &settings.parts,
+            &settings.som,
+            f64::INFINITY,
+            Stage::GraspPart,
+        )?;
+        let file = "grasp_parts_all.png".to_owned();
+        let image = png_image(&parts.image)?;
+        trace.image(Stage::GraspPart, file.clone(), parts.image.clone());
+        let q = prompts::grasp_part(
+            instruction,
+            "the object to grasp",
+            &image,
+            count(parts.parts.len()),
+        )
+        .map_err(|source| PipelineError::Vlm {
+            stage: Stage::GraspPart,
+            source,
+        })?;
+        let answer = ask(vlm, trace, Stage::GraspPart, &q, &[file])?;
+        let part = first_label(&answer.labels, Stage::GraspPart)?;
+        let mask = parts
+            .mask(part)
+            .ok_or_else(|| missing_mark(Stage::GraspPart, part))?
+            .clone();
+        let object = objects
+            .marks
+            .iter()
+            .max_by_key(|m| m.mask.and(&mask).count())
+            .map_or(1, |m| m.number);
+        trace.time(Stage::GraspPart, t);
+        (object, part, mask)
+    };
+    let mark = objects
+        .get(object)
+        .ok_or_else(|| missing_mark(Stage::GraspObject, object))?;
+
+    let t = Instant::now();
+    let sampler = AntipodalSampler::new(settings.sampler.clone())
+        .map_err(|e| PipelineError::component(Stage::GraspProposal, e))?;
+    let up = table_up(objects.scene.table.as_ref());
+    let candidates = sampler
+        .propose(&GraspInput {
+            cloud: &view.cloud,
+            camera: &view.camera,
+            world_from_camera: view.world_from_camera,
+            target: &mark.mask,
+            up,
+        })
+        .map_err(|e| PipelineError::component(Stage::GraspProposal, e))?;
+    let selection = filter_by_mask(
+        &candidates,
+        &part_mask,
+        &view.camera,
+        &view.world_from_camera,
+        &settings.filter,
+    );
+    let part_name = format!("object {object}, part {part}");
+    let Some(best) = selection.best else {
+        return Err(PipelineError::NoGrasp {
+            object,
+            part: part_name,
+            proposed: candidates.len(),
+            dilations: selection.dilations,
+        });
+    };
+    let grasp = candidates[best].clone();
+    let approach = grasp.approach();
+    let pre_grasp =
+        Translation3::from(-approach * settings.pre_grasp_distance) * grasp.world_from_hand;
+    let lift = Translation3::from(up * settings.lift_distance) * grasp.world_from_hand;
+    trace.image(
+        Stage::GraspProposal,
+        "grasp.png",
+        crate::draw::grasps(&objects.image, &candidates, &selection.kept, best, view),
+    );
+    trace.time(Stage::GraspProposal, t);
+    Ok(GraspOutcome {
+        object,
+        object_name: mark.name.clone(),
+        object_mask: mark.mask.clone(),
+        part,
+        part_name,
+        part_mask,
+        table: objects.scene.table,
+        grasp,
+        candidates,
+        kept: selection.kept.len(),
+        dilations: selection.dilations,
+        pre_grasp,
+        lift,
+    })
+}
+
+/// Asks which object to grasp on the object-level image.
+fn ask_object<V: Vlm>(
+    vlm: &Blocking<V>,
+    instruction: &str,
+    objects: &ObjectMarks,
+    trace: &mut Trace,
+) -> Result<usize, PipelineError> {
+    let file = "grasp_objects.png".to_owned();
+    let image = png_image(&objects.image)?;
+    trace.image(Stage::GraspObject, file.clone(), objects.image.clone());
+    let q = prompts::grasp_object(instruction, &image, count(objects.marks.len())).map_err(
+        |source| PipelineError::Vlm {
+            stage: Stage::GraspObject,
+            source,
+        },
+    )?;
+    let answer = ask(vlm, trace, Stage::GraspObject, &q, &[file])?;
+    first_label(&answer.labels, Stage::GraspObject)
+}
+
+pub(crate) fn count(n: usize) -> u32 {
+    u32::try_from(n).unwrap_or(u32::MAX)
+}
+
+pub(crate) fn first_label(labels: &[u32], stage: Stage) -> Result<usize, PipelineError> {
+    labels
+        .first()
+        .map(|&l| l as usize)
+        .ok_or(PipelineError::NothingFound {
+            stage,
+            what: "labels",
+            detail: " in the model's answer".to_owned(),
+        })
+}
+
+pub(crate) fn missing_mark(stage: Stage, n: usize) -> PipelineError {
+    PipelineError::Input {
+        stage,
+        message: format!("the model chose mark {n}, which is not on the image"),
+    }
+}

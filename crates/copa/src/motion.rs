@@ -1,0 +1,531 @@
+//! Task-aware motion planning, `{P1..PN} = g(instruction, O1)`: the VLM grounds every
+//! task-relevant part (objects first, then parts on crops), the parts are modelled as vectors or
+//! surfaces, the model writes spatial constraints and subsequent actions on the annotated image,
+//! and the SE(3) solver finds the motion `T` of the grasped object; the hand follows it rigidly
+//! (`P1 = T * P0`) and the actions give P2..PN.
+//!
+//! O1 here is O0 with the grasp applied: the objects are read where O0 saw them and the hand is
+//! at P0, holding the grasped object (a second capture after the grasp can be passed as the view
+//! instead; the grasped object's elements are then read where that capture sees them).
+
+use std::time::Instant;
+
+use copa_constraints::{
+    ConstraintSet, Element, Elements, LmSettings, Owner, PoseStep, Problem, RuleTask, SolveReport,
+    Solver, pose_sequence,
+};
+use copa_geom::part::{PartElement, PartSettings as ModelSettings, PartView, model_part};
+use copa_perception::som::draw_part_elements;
+use copa_vlm::answers::extract_json;
+use copa_vlm::{AnswerParser, Blocking, Vlm, prompts};
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion};
+use serde_json::Value;
+
+use crate::error::{PipelineError, Stage};
+use crate::grasping::{GraspOutcome, GraspSettings, count, missing_mark};
+use crate::grounding::{object_marks, part_marks};
+use crate::trace::{Trace, ask, png_image};
+use crate::view::View;
+
+/// Where the post-grasp poses come from (the paper's Table I and Table V ablations).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PoseSource {
+    /// The VLM writes spatial constraints and actions; the solver turns them into poses (CoPa).
+    #[default]
+    Constraints,
+    /// The VLM writes the end-effector pose directly ("without constraints").
+    Direct,
+    /// No foundation model for the post-grasp poses: rules keyed on the instruction's verb.
+    Rules,
+}
+
+/// Settings of the motion module.
+#[derive(Debug, Clone)]
+pub struct MotionSettings {
+    /// Segmentation, marks and coarse-to-fine switch (shared with grasping).
+    pub grounding: GraspSettings,
+    /// Part modelling.
+    pub modelling: ModelSettings,
+    /// The SE(3) solver.
+    pub solver: LmSettings,
+    /// Where the poses come from.
+    pub source: PoseSource,
+    /// The largest paper loss accepted as satisfied.
+    pub max_loss: f64,
+}
+
+impl Default for MotionSettings {
+    fn default() -> Self {
+        MotionSettings {
+            grounding: GraspSettings::default(),
+            modelling: ModelSettings::default(),
+            solver: LmSettings::default(),
+            source: PoseSource::Constraints,
+            max_loss: 1e-3,
+        }
+    }
+}
+
+/// A modelled task-relevant part.
+#[derive(Debug, Clone)]
+pub struct TaskElement {
+    /// The id the VLM sees (`1`, `2`, ...): "Vector 1", "Surface 2".
+    pub id: String,
+    /// The object's mark number on the task-object image.
+    pub object: usize,
+    /// The part's mark number on that object's crop.
+    pub part: usize,
+    /// Whether the part belongs to the grasped object.
+    pub grasped: bool,
+    /// The element in the world frame.
+    pub element: PartElement,
+}
+
+impl TaskElement {
+    /// "Vector 1" or "Surface 1".
+    #[must_use]
+    pub fn label(&self) -> String {
+        match self.element {
+            PartElement::Vector { .. } => format!("Vector {}", self.id),
+            PartElement::Surface { .. } => format!("Surface {}", self.id),
+        }
+    }
+}
+
+/// The post-grasp poses and how they were found.
+#[derive(Debug, Clone)]
+pub struct MotionOutcome {
+    /// The modelled parts.
+    pub elements: Vec<TaskElement>,
+    /// The constraints and actions the model wrote (constraint mode).
+    pub constraints: Option<ConstraintSet>,
+    /// The solver's report (constraint mode).
+    pub solve: Option<SolveReport>,
+    /// P1..PN with the gripper state after each.
+    pub steps: Vec<PoseStep>,
+}
+
+/// Runs the motion module (see the [module docs](self)).
+///
+/// # Errors
+/// [`PipelineError::NothingFound`] when no task-relevant part can be modelled,
+/// [`PipelineError::Vlm`] when the model fails or answers unusably twice,
+/// [`PipelineError::Unsatisfiable`] when the solver cannot meet the constraints,
+/// [`PipelineError::Input`] when the rule-based mode does not know the instruction.
+pub fn task_aware_motion<V: Vlm>(
+    vlm: &Blocking<V>,
+    instruction: &str,
+    view: &View,
+    grasp: &GraspOutcome,
+    settings: &MotionSettings,
+    trace: &mut Trace,
+) -> Result<MotionOutcome, PipelineError> {
+    let hand = grasp.grasp.world_from_hand;
+    if settings.source == PoseSource::Rules {
+        return rule_poses(instruction, view, grasp, settings, trace);
+    }
+    let elements = ground_task_elements(vlm, instruction, view, grasp, settings, trace)?;
+
+    let t = Instant::now();
+    let annotated = draw_part_elements(
+        &view.rgb,
+        &elements
+            .iter()
+            .map(|e| (e.id.clone(), e.element))
+            .collect::<Vec<_>>(),
+        &view.camera,
+        &view.world_from_camera,
+    );
+    let file = "constraints_elements.png".to_owned();
+    let image = png_image(&annotated)?;
+    trace.image(Stage::Constraints, file.clone(), annotated);
+    let grasped = format!("object {} (held at part {})", grasp.object, grasp.part);
+
+    if settings.source == PoseSource::Direct {
+        let scene = describe_cm(&elements);
+        let q = prompts::direct_pose(instruction, &grasped, &scene, &image).map_err(|source| {
+            PipelineError::Vlm {
+                stage: Stage::Constraints,
+                source,
+            }
+        })?;
+        let answer = ask(vlm, trace, Stage::Constraints, &q, &[file])?;
+        let [rx, ry, rz] = answer.rotation_rad;
+        let rotation = Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), rz)
+            * Rotation3::from_axis_angle(&nalgebra::Vector3::y_axis(), ry)
+            * Rotation3::from_axis_angle(&nalgebra::Vector3::x_axis(), rx);
+        let [x, y, z] = answer.translation_m;
+        let pose = Isometry3::from_parts(
+            Translation3::new(x, y, z),
+            UnitQuaternion::from_rotation_matrix(&rotation),
+        );
+        trace.time(Stage::Constraints, t);
+        return Ok(MotionOutcome {
+            elements,
+            constraints: None,
+            solve: None,
+            steps: pose_sequence(&pose, &[]),
+        });
+    }
+
+    let mut problem_elements = Vec::with_capacity(elements.len());
+    for e in &elements {
+        let owner = if e.grasped {
+            Owner::Grasped
+        } else {
+            Owner::Scene
+        };
+        let el = match &e.element {
+            PartElement::Vector { tail, tip, .. } => {
+                Element::vector(&e.id, (*tail).into(), (*tip).into())
+            }
+            PartElement::Surface { centre, normal, .. } => {
+                Element::surface(&e.id, (*centre).into(), normal.into_inner().into())
+            }
+        }
+        .map_err(|err| PipelineError::component(Stage::Modelling, err))?;
+        problem_elements.push(el.owned_by(owner));
+    }
+    let mut set_elements = Elements::new(problem_elements)
+        .map_err(|err| PipelineError::component(Stage::Modelling, err))?
+        .with_hand(hand);
+    if let Some(table) = &grasp.table {
+        let up = grasp.up();
+        // The point of the table plane under the grasp.
+        let c = grasp.grasp.centre();
+        let on_table = c - table.plane.normal.into_inner() * table.plane.signed_distance(&c);
+        set_elements = set_elements
+            .with_table(on_table.into(), up.into())
+            .map_err(|err| PipelineError::component(Stage::Modelling, err))?;
+    }
+    let list = describe(&elements);
+    let parser = ConstraintParser {
+        elements: set_elements.clone(),
+    };
+    let q =
+        prompts::constraints(instruction, &grasped, &list, &image, parser).map_err(|source| {
+            PipelineError::Vlm {
+                stage: Stage::Constraints,
+                source,
+            }
+        })?;
+    let set = ask(vlm, trace, Stage::Constraints, &q, &[file])?;
+    trace.time(Stage::Constraints, t);
+
+    let t = Instant::now();
+    let problem = Problem::new(&set, &set_elements)
+        .map_err(|err| PipelineError::component(Stage::Solve, err))?;
+    let solver =
+        Solver::new(settings.solver).map_err(|err| PipelineError::component(Stage::Solve, err))?;
+    let report = solver.solve(&problem);
+    if !report.converged() || report.loss > settings.max_loss {
+        let residuals = report
+            .residuals
+            .iter()
+            .map(|r| {
+                let mut s = format!("constraint {}: loss {:.4}", r.index + 1, r.loss);
+                if let Some(p) = r.position_m {
+                    s.push_str(&format!(", {:.1} mm", p * 1e3));
+                }
+                if let Some(a) = r.angle_rad {
+                    s.push_str(&format!(", {:.1} deg", a.to_degrees()));
+                }
+                s
+            })
+            .collect::<Vec<_>>()
+            .join("; ");
+        return Err(PipelineError::Unsatisfiable {
+            loss: report.loss,
+            residuals,
+        });
+    }
+    let steps = pose_sequence(&report.world_from_hand, &set.actions);
+    trace.time(Stage::Solve, t);
+    Ok(MotionOutcome {
+        elements,
+        constraints: Some(set),
+        solve: Some(report),
+        steps,
+    })
+}
+
+/// Grounds the task-relevant objects and their parts and models each part.
+fn ground_task_elements<V: Vlm>(
+    vlm: &Blocking<V>,
+    instruction: &str,
+    view: &View,
+    grasp: &GraspOutcome,
+    settings: &MotionSettings,
+    trace: &mut Trace,
+) -> Result<Vec<TaskElement>, PipelineError> {
+    let t = Instant::now();
+    let g = &settings.grounding;
+    let objects = object_marks(view, &g.objects, &g.grounding, &g.som, Stage::TaskParts)?;
+    // The grasped object is the mark that overlaps the grasped object's pixels most.
+    let grasped_mark = objects
+        .marks
+        .iter()
+        .max_by_key(|m| m.mask.and(&grasp.object_mask).count())
+        .map(|m| m.number);
+    let grasped_desc = format!("object {}", grasped_mark.unwrap_or(grasp.object));
+    let mut chosen: Vec<(usize, Vec<usize>, crate::grounding::PartMarks)> = Vec::new();
+    if g.coarse_to_fine {
+        let file = "task_objects.png".to_owned();
+        let image = png_image(&objects.image)?;
+        trace.image(Stage::TaskParts, file.clone(), objects.image.clone());
+        let q = prompts::task_objects(
+            instruction,
+            &grasped_desc,
+            &image,
+            count(objects.marks.len()),
+        )
+        .map_err(|source| PipelineError::Vlm {
+            stage: Stage::TaskParts,
+            source,
+        })?;
+        let answer = ask(vlm, trace, Stage::TaskParts, &q, &[file])?;
+        let mut labels: Vec<usize> = answer.labels.iter().map(|&l| l as usize).collect();
+        if let Some(gm) = grasped_mark
+            && !labels.contains(&gm)
+        {
+            labels.insert(0, gm);
+        }
+        for object in labels {
+            if objects.get(object).is_none() {
+                return Err(missing_mark(Stage::TaskParts, object));
+            }
+            let parts = part_marks(
+                view,
+                objects.pieces_of(object),
+                &g.parts,
+                &g.som,
+                g.crop_margin,
+                Stage::TaskParts,
+            )?;
+            let file = format!("task_parts_{object}.png");
+            let image = png_image(&parts.image)?;
+            trace.image(Stage::TaskParts, file.clone(), parts.image.clone());
+            let q = prompts::task_parts(
+                instruction,
+                &format!("object {object}"),
+                &image,
+                count(parts.parts.len()),
+            )
+            .map_err(|source| PipelineError::Vlm {
+                stage: Stage::TaskParts,
+                source,
+            })?;
+            let answer = ask(vlm, trace, Stage::TaskParts, &q, &[file])?;
+            let picked: Vec<usize> = answer.labels.iter().map(|&l| l as usize).collect();
+            for &p in &picked {
+                if parts.mask(p).is_none() {
+                    return Err(missing_mark(Stage::TaskParts, p));
+                }
+            }
+            chosen.push((object, picked, parts));
+        }
+    } else {
+        return Err(PipelineError::Input {
+            stage: Stage::TaskParts,
+            message: "task-part grounding without coarse-to-fine is not supported yet".into(),
+        });
+    }
+    trace.time(Stage::TaskParts, t);
+
+    let t = Instant::now();
+    let view_info = PartView {
+        camera: &view.camera,
+        world_from_camera: view.world_from_camera,
+        robot_base: Point3::origin(),
+    };
+    let mut elements = Vec::new();
+    for (object, picked, parts) in &chosen {
+        for &p in picked {
+            let Some(mask) = parts.mask(p) else { continue };
+            let name = format!("object {object}, part {p}");
+            let model = model_part(&name, mask, &view.cloud, &view_info, &settings.modelling)
+                .map_err(|e| PipelineError::component(Stage::Modelling, e))?;
+            elements.push(TaskElement {
+                id: (elements.len() + 1).to_string(),
+                object: *object,
+                part: p,
+                grasped: Some(*object) == grasped_mark,
+                element: model.element,
+            });
+        }
+    }
+    trace.time(Stage::Modelling, t);
+    if elements.is_empty() {
+        return Err(PipelineError::NothingFound {
+            stage: Stage::TaskParts,
+            what: "task-relevant parts",
+            detail: " (the model chose none)".to_owned(),
+        });
+    }
+    if !elements.iter().any(|e| e.grasped) {
+        return Err(PipelineError::NothingFound {
+            stage: Stage::TaskParts,
+            what: "parts of the grasped object",
+            detail: " among the task-relevant parts: a constraint needs one".to_owned(),
+        });
+    }
+    Ok(elements)
+}
+
+/// One line per element for the constraint prompt.
+fn describe(elements: &[TaskElement]) -> String {
+    elements
+        .iter()
+        .map(|e| {
+            let owner = if e.grasped {
+                "on the grasped object, moves with the hand"
+            } else {
+                "in the scene, static"
+            };
+            format!(
+                "{}: part {} of object {} ({owner})",
+                e.label(),
+                e.part,
+                e.object
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// The elements with their coordinates in centimetres, for the direct-pose prompt.
+fn describe_cm(elements: &[TaskElement]) -> String {
+    let cm = |p: &Point3<f64>| {
+        format!(
+            "[{:.1}, {:.1}, {:.1}]",
+            p.x * 100.0,
+            p.y * 100.0,
+            p.z * 100.0
+        )
+    };
+    elements
+        .iter()
+        .map(|e| match &e.element {
+            PartElement::Vector { tail, tip, .. } => {
+                format!("{}: from {} cm to {} cm", e.label(), cm(tail), cm(tip))
+            }
+            PartElement::Surface { centre, normal, .. } => format!(
+                "{}: centre {} cm, normal [{:.2}, {:.2}, {:.2}]",
+                e.label(),
+                cm(centre),
+                normal.x,
+                normal.y,
+                normal.z
+            ),
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// The rule-based poses (no foundation model): the held point is the grasped object's point
+/// farthest from the grasp, the target the top centre of the largest other object.
+fn rule_poses(
+    instruction: &str,
+    view: &View,
+    grasp: &GraspOutcome,
+    settings: &MotionSettings,
+    trace: &mut Trace,
+) -> Result<MotionOutcome, PipelineError> {
+    let t = Instant::now();
+    let task = RuleTask::parse(instruction).map_err(|e| PipelineError::Input {
+        stage: Stage::Solve,
+        message: e.to_string(),
+    })?;
+    let g = &settings.grounding;
+    let objects = object_marks(view, &g.objects, &g.grounding, &g.som, Stage::TaskParts)?;
+    let hand = grasp.grasp.world_from_hand;
+    let centre = grasp.grasp.centre();
+    let points = |mask: &copa_geom::mask::Mask| -> Vec<Point3<f64>> {
+        mask.data()
+            .iter()
+            .enumerate()
+            .filter(|&(_, &on)| on)
+            .filter_map(|(i, _)| view.cloud.points().get(i).copied())
+            .filter(|p| p.coords.iter().all(|c| c.is_finite()))
+            .collect()
+    };
+    let held = points(&grasp.object_mask)
+        .into_iter()
+        .max_by(|a, b| (a - centre).norm().total_cmp(&(b - centre).norm()))
+        .ok_or_else(|| PipelineError::NothingFound {
+            stage: Stage::TaskParts,
+            what: "3D points on the grasped object",
+            detail: String::new(),
+        })?;
+    let target_mark = objects
+        .marks
+        .iter()
+        .filter(|m| m.mask.and(&grasp.object_mask).count() * 2 < m.pixels)
+        .max_by_key(|m| m.pixels)
+        .ok_or_else(|| PipelineError::NothingFound {
+            stage: Stage::TaskParts,
+            what: "target objects",
+            detail: " besides the grasped one".to_owned(),
+        })?;
+    let target_points = points(&target_mark.mask);
+    let n = target_points.len().max(1) as f64;
+    let mut target = Point3::from(
+        target_points
+            .iter()
+            .map(|p| p.coords)
+            .sum::<nalgebra::Vector3<f64>>()
+            / n,
+    );
+    target.z = target_points
+        .iter()
+        .map(|p| p.z)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let steps = task.poses(&hand, &held, &target);
+    trace.time(Stage::Solve, t);
+    Ok(MotionOutcome {
+        elements: Vec::new(),
+        constraints: None,
+        solve: None,
+        steps,
+    })
+}
+
+/// Reads a constraint answer (the JSON form or the reference's text blocks) and checks it
+/// against the modelled elements, so that a reference to a missing element is re-asked.
+#[derive(Debug, Clone)]
+struct ConstraintParser {
+    elements: Elements,
+}
+
+impl AnswerParser for ConstraintParser {
+    type Output = ConstraintSet;
+
+    fn schema_name(&self) -> &str {
+        "copa_constraints"
+    }
+
+    fn schema(&self) -> Value {
+        let mut s = copa_constraints::schema();
+        if let Some(props) = s.get_mut("properties").and_then(Value::as_object_mut) {
+            props.insert("reasoning".into(), serde_json::json!({"type": "string"}));
+        }
+        if let Some(req) = s.get_mut("required").and_then(Value::as_array_mut) {
+            req.insert(0, Value::from("reasoning"));
+        }
+        s
+    }
+
+    fn parse(&self, raw: &str) -> Result<ConstraintSet, String> {
+        let set = match extract_json(raw) {
+            Some(Value::Object(mut map)) if map.contains_key("constraints") => {
+                map.remove("reasoning");
+                map.remove("analysis");
+                copa_constraints::parse_json(&Value::Object(map).to_string())
+            }
+            _ => copa_constraints::parse_text(raw),
+        }
+        .map_err(|e| e.to_string())?;
+        Problem::new(&set, &self.elements).map_err(|e| e.to_string())?;
+        Ok(set)
+    }
+}

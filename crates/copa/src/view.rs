@@ -1,0 +1,83 @@
+//! One camera view prepared for the pipeline: colour image, world-frame cloud, camera and pose.
+
+use copa_capture::folder::CameraFrame;
+use copa_geom::camera::PinholeCamera;
+use copa_geom::cloud::OrganizedCloud;
+use nalgebra::{Isometry3, Point3};
+
+use crate::error::{PipelineError, Stage};
+
+/// A camera view: what every stage looks at.
+#[derive(Debug, Clone)]
+pub struct View {
+    /// The camera's name (or the frame's).
+    pub name: String,
+    /// Colour image, registered to the cloud.
+    pub rgb: image::RgbImage,
+    /// Organised world-frame cloud, one point per pixel (NaN without a depth reading).
+    pub cloud: OrganizedCloud,
+    /// Intrinsics.
+    pub camera: PinholeCamera,
+    /// The camera's pose in the world (robot base) frame.
+    pub world_from_camera: Isometry3<f64>,
+}
+
+impl View {
+    /// A view of one capture frame.
+    ///
+    /// # Errors
+    /// [`PipelineError::Input`] when the colour image does not match the depth size or the depth
+    /// cannot be turned into a cloud.
+    pub fn from_frame(frame: &CameraFrame) -> Result<View, PipelineError> {
+        let bad = |message: String| PipelineError::Input {
+            stage: Stage::Observe,
+            message,
+        };
+        let rgb = copa_perception::to_rgb_image(&frame.rgb).ok_or_else(|| {
+            bad(format!(
+                "frame '{}': the colour image's buffer does not match its size",
+                frame.name
+            ))
+        })?;
+        let cloud = frame
+            .cloud()
+            .map_err(|e| bad(format!("frame '{}': {e}", frame.name)))?;
+        if (rgb.width() as usize, rgb.height() as usize) != (cloud.width(), cloud.height()) {
+            return Err(bad(format!(
+                "frame '{}': colour is {}x{} but depth is {}x{}",
+                frame.name,
+                rgb.width(),
+                rgb.height(),
+                cloud.width(),
+                cloud.height()
+            )));
+        }
+        Ok(View {
+            name: frame.name.clone(),
+            rgb,
+            cloud,
+            camera: frame.camera,
+            world_from_camera: frame.world_from_camera,
+        })
+    }
+
+    /// The camera centre in the world.
+    #[must_use]
+    pub fn viewpoint(&self) -> Point3<f64> {
+        Point3::from(self.world_from_camera.translation.vector)
+    }
+
+    /// The segmenters' input for this view, optionally restricted to a region.
+    #[must_use]
+    pub fn input<'a>(
+        &'a self,
+        region: Option<&'a copa_geom::mask::Mask>,
+    ) -> copa_perception::segment::SceneInput<'a> {
+        copa_perception::segment::SceneInput {
+            rgb: &self.rgb,
+            cloud: &self.cloud,
+            viewpoint: self.viewpoint(),
+            region,
+        }
+    }
+}

@@ -1,0 +1,210 @@
+//! The pipeline end to end on the shipped tabletop capture, with the ground-truth oracle as the
+//! model: the grasp lands on the hammer's handle, the solved pose puts the head above the nail,
+//! and every stage leaves its image and exchange behind.
+
+use std::path::{Path, PathBuf};
+
+use copa::oracle::{OracleTask, oracle};
+use copa::{PipelineSettings, PoseSource, Stage, View, run};
+use copa_capture::folder::CaptureFolder;
+use copa_geom::part::PartElement;
+use copa_perception::import::read_mask_folder;
+use copa_perception::segment::Segment;
+use copa_vlm::{Blocking, Reply, Scripted};
+use nalgebra::{Point3, Vector3};
+
+fn capture_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/captures/tabletop")
+}
+
+fn view() -> View {
+    let capture = CaptureFolder::open(&capture_dir()).expect("shipped capture");
+    let name = capture.frames()[0].clone();
+    View::from_frame(&capture.load(&name).expect("frame")).expect("view")
+}
+
+fn truth() -> Vec<Segment> {
+    read_mask_folder(&capture_dir().join("masks")).expect("ground-truth masks")
+}
+
+/// Writes a failed run's images next to the test binaries and panics with its exchanges.
+fn explain(f: Box<copa::Failure>) -> ! {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("pipeline-failure");
+    let _ = f.trace.write_images(&dir);
+    for x in &f.trace.exchanges {
+        eprintln!("--- {} asked; answer:\n{}", x.stage, x.response);
+    }
+    panic!("pipeline failed: {f} (images in {})", dir.display());
+}
+
+fn hammer_task() -> OracleTask {
+    OracleTask {
+        grasp_part: "hammer_handle".into(),
+        task_parts: vec!["hammer_head".into(), "nail".into()],
+        constraints: "<Start Constraint>\n\
+                      1. Point {hammer_head.id} is 12 cm above the table surface.\n\
+                      2. Surface {hammer_head.id} is parallel to the table surface.\n\
+                      <End Constraint>\n\
+                      <Start Subsequent Actions>\n\
+                      1. Move down 5 cm.\n\
+                      <End Subsequent Actions>"
+            .into(),
+    }
+}
+
+#[test]
+fn hammer_the_nail_end_to_end() {
+    let view = view();
+    let settings = PipelineSettings::seeded(7);
+    let vlm = oracle(&view, &settings.grasp, truth(), hammer_task()).expect("oracle");
+    let vlm = Blocking::new(vlm).expect("runtime");
+    let r = run(
+        &vlm,
+        "hammer the nail into the block",
+        &view,
+        &view,
+        &settings,
+    )
+    .unwrap_or_else(|f| explain(f));
+
+    // For a person to look at: the run's images next to the test binaries.
+    r.trace
+        .write_images(&Path::new(env!("CARGO_TARGET_TMPDIR")).join("pipeline-hammer"))
+        .expect("images written");
+
+    // The grasp is on the handle: its centre projects into the handle's ground-truth mask.
+    let handle = truth()
+        .into_iter()
+        .find(|s| s.name == "hammer_handle")
+        .expect("handle mask")
+        .mask
+        .dilate(5);
+    let c = r.grasp.grasp.centre();
+    let px = view
+        .camera
+        .project(&(view.world_from_camera.inverse() * c))
+        .expect("grasp in front of the camera");
+    assert!(
+        handle.get_signed(px.x.round() as i64, px.y.round() as i64),
+        "grasp centre {c:?} (pixel {px:?}) is not on the handle"
+    );
+    assert!(r.grasp.kept >= 1 && r.grasp.candidates.len() >= r.grasp.kept);
+
+    // Two task elements: the hammer head on the grasped object, the nail in the scene.
+    assert_eq!(r.motion.elements.len(), 2, "{:?}", r.motion.elements);
+    let head = &r.motion.elements[0];
+    assert!(head.grasped && !r.motion.elements[1].grasped);
+
+    // The solve moved the head 12 cm above the table, and the hand followed rigidly.
+    let report = r.motion.solve.as_ref().expect("constraint mode solves");
+    assert!(report.loss < 1e-6, "loss {}", report.loss);
+    let moved = report.transform * head.element.point();
+    assert!((moved.z - 0.12).abs() < 1e-3, "head at z {}", moved.z);
+    if let PartElement::Surface { normal, .. } = &head.element {
+        let n = report.transform.rotation * normal.into_inner();
+        assert!(n.z.abs() > 0.999, "head normal {n:?} not vertical");
+    }
+    let hand = report.transform * r.grasp.grasp.world_from_hand;
+    let p1 = r.motion.steps[0].world_from_hand;
+    assert!((hand.translation.vector - p1.translation.vector).norm() < 1e-9);
+
+    // Poses in order; the action moved the hand 5 cm down.
+    let names: Vec<String> = r.poses().into_iter().map(|(n, _, _)| n).collect();
+    assert_eq!(names, ["pre-grasp", "grasp", "lift", "P1", "P2"]);
+    let poses = r.poses();
+    let d = poses[4].1.translation.vector - poses[3].1.translation.vector;
+    assert!((d - Vector3::new(0.0, 0.0, -0.05)).norm() < 1e-9, "{d:?}");
+    // The pre-grasp pose is 10 cm back along the approach.
+    let back = poses[1].1.translation.vector - poses[0].1.translation.vector;
+    assert!((back.norm() - 0.10).abs() < 1e-9);
+    assert!(back.normalize().dot(&r.grasp.grasp.approach()) > 0.999);
+
+    // Every question was asked once, each stage drew its image.
+    let stages: Vec<Stage> = r.trace.exchanges.iter().map(|x| x.stage).collect();
+    assert_eq!(
+        stages,
+        [
+            Stage::GraspObject,
+            Stage::GraspPart,
+            Stage::TaskParts,
+            Stage::TaskParts,
+            Stage::TaskParts,
+            Stage::Constraints
+        ]
+    );
+    let files: Vec<&str> = r.trace.images.iter().map(|i| i.file.as_str()).collect();
+    for want in [
+        "grasp_objects.png",
+        "grasp.png",
+        "task_objects.png",
+        "constraints_elements.png",
+    ] {
+        assert!(files.contains(&want), "{want} missing from {files:?}");
+    }
+
+    // The plan document reads back.
+    let plan = r.plan("world", "images");
+    let text = plan.to_json();
+    let back = copa_capture::Plan::from_json(Path::new("plan.json"), &text).expect("plan reads");
+    assert_eq!(back.poses.len(), 5);
+    assert_eq!(back.vlm_exchanges.len(), 6);
+    assert_eq!(back.elements.len(), 2);
+}
+
+#[test]
+fn same_seed_same_plan() {
+    let view = view();
+    let settings = PipelineSettings::seeded(3);
+    let once = || {
+        let vlm = oracle(&view, &settings.grasp, truth(), hammer_task()).expect("oracle");
+        let vlm = Blocking::new(vlm).expect("runtime");
+        run(
+            &vlm,
+            "hammer the nail into the block",
+            &view,
+            &view,
+            &settings,
+        )
+        .unwrap_or_else(|f| explain(f))
+    };
+    let (a, b) = (once(), once());
+    let pa: Vec<_> = a.poses().into_iter().map(|(_, p, _)| p).collect();
+    let pb: Vec<_> = b.poses().into_iter().map(|(_, p, _)| p).collect();
+    assert_eq!(pa, pb);
+}
+
+#[test]
+fn a_mark_that_is_not_drawn_fails_the_object_stage_and_keeps_the_trace() {
+    let view = view();
+    let vlm = Scripted::new("bad", |_, _| Ok(Reply::text("Object Label: [42]", "bad")));
+    let vlm = Blocking::new(vlm).expect("runtime");
+    let f = run(
+        &vlm,
+        "hammer the nail",
+        &view,
+        &view,
+        &PipelineSettings::seeded(0),
+    )
+    .expect_err("mark 42 is not drawn");
+    assert_eq!(f.error.stage(), Stage::GraspObject);
+    assert!(f.error.is_provider(), "{}", f.error);
+    assert!(f.to_string().contains("grasp-object"), "{f}");
+    assert_eq!(f.trace.images.len(), 1, "the object image is kept");
+}
+
+#[test]
+fn rule_based_poses_need_no_model_after_the_grasp() {
+    let view = view();
+    let settings = PipelineSettings::seeded(1).with_ablation(true, PoseSource::Rules);
+    let vlm = oracle(&view, &settings.grasp, truth(), hammer_task()).expect("oracle");
+    let vlm = Blocking::new(vlm).expect("runtime");
+    let r = run(&vlm, "hammer the nail", &view, &view, &settings).unwrap_or_else(|f| explain(f));
+    // Only the two grasping questions were asked.
+    assert_eq!(r.trace.exchanges.len(), 2);
+    // "Hammer": above the target, then down 6 cm.
+    assert_eq!(r.motion.steps.len(), 2);
+    let d = r.motion.steps[1].world_from_hand.translation.vector
+        - r.motion.steps[0].world_from_hand.translation.vector;
+    assert!((d.z + 0.06).abs() < 1e-9 && d.xy().norm() < 1e-9, "{d:?}");
+    let _ = Point3::<f64>::origin();
+}
