@@ -12,6 +12,7 @@ mod capture;
 mod exit;
 mod parts;
 mod perceive;
+mod plan;
 mod robot;
 mod solve;
 mod vlm;
@@ -36,6 +37,8 @@ enum Command {
     Perceive(perceive::PerceiveArgs),
     /// Solve CoPa spatial constraints for the grasped object's motion and the resulting hand poses.
     Solve(solve::SolveArgs),
+    /// Plan a collision-free joint trajectory for the Panda in a MoveIt scene (RRT-Connect).
+    Plan(plan::PlanArgs),
     /// Robot-model tools: fit collision spheres, forward and inverse kinematics.
     #[command(subcommand)]
     Robot(robot::RobotCommand),
@@ -70,6 +73,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::ModelParts(args) => parts::run(&args),
         Command::Perceive(args) => perceive::run(&args),
         Command::Solve(args) => solve::run(&args),
+        Command::Plan(args) => plan::run(&args),
         Command::Robot(cmd) => robot::run(&cmd),
         Command::Capture(cmd) => capture::run(&cmd),
         Command::Vlm(cmd) => vlm::run(&cmd),

@@ -102,6 +102,9 @@ pub struct GraspOutcome {
     pub pre_grasp: Isometry3<f64>,
     /// The lift pose: P0 raised along world z.
     pub lift: Isometry3<f64>,
+    /// The object-level segmentation and marks of the view (reused by the motion module when it
+    /// looks at the same view).
+    pub objects: ObjectMarks,
 }
 
 impl GraspOutcome {
@@ -216,7 +219,8 @@ pub fn task_oriented_grasp<V: Vlm>(
     };
     let mark = objects
         .get(object)
-        .ok_or_else(|| missing_mark(Stage::GraspObject, object))?;
+        .ok_or_else(|| missing_mark(Stage::GraspObject, object))?
+        .clone();
 
     let t = Instant::now();
     let sampler = AntipodalSampler::new(settings.sampler.clone())
@@ -272,6 +276,7 @@ pub fn task_oriented_grasp<V: Vlm>(
         dilations: selection.dilations,
         pre_grasp,
         lift,
+        objects,
     })
 }
 

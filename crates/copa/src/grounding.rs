@@ -36,6 +36,10 @@ impl Default for GroundingSettings {
     }
 }
 
+/// Part-level crops shorter than this (pixels) are enlarged by a whole factor before the marks
+/// are drawn.
+pub const MIN_CROP_SIDE: u32 = 320;
+
 /// Objects of a view, numbered.
 #[derive(Debug, Clone)]
 pub struct ObjectMarks {
@@ -264,10 +268,32 @@ pub fn part_marks(
     };
     let image = match &crop {
         Some(c) => {
+            // Small crops are enlarged (whole pixels) so the model sees the parts and numbers.
+            let img = c.image(&view.rgb);
+            let short = img.width().min(img.height()).max(1);
+            let scale = MIN_CROP_SIDE.div_ceil(short).clamp(1, 8);
+            let img = if scale > 1 {
+                image::imageops::resize(
+                    &img,
+                    img.width() * scale,
+                    img.height() * scale,
+                    image::imageops::FilterType::Triangle,
+                )
+            } else {
+                img
+            };
+            let s = scale as usize;
             let cropped: Vec<Mark> = full_marks
                 .iter()
                 .map(|m| {
-                    let mask = c.mask(&m.mask);
+                    let small = c.mask(&m.mask);
+                    let mask = if s > 1 {
+                        Mask::from_fn(small.width() * s, small.height() * s, |u, v| {
+                            small.get(u / s, v / s)
+                        })
+                    } else {
+                        small
+                    };
                     let anchor = mask.deepest_point().unwrap_or((0, 0));
                     Mark {
                         anchor,
@@ -276,7 +302,7 @@ pub fn part_marks(
                     }
                 })
                 .collect();
-            draw_marks(&c.image(&view.rgb), &cropped, som)
+            draw_marks(&img, &cropped, som)
         }
         None => draw_marks(&view.rgb, &full_marks, som),
     }

@@ -12,6 +12,8 @@
 //!   parts, each modelled as a vector or a surface; the annotated image goes to the VLM, which
 //!   writes spatial constraints and subsequent actions; the SE(3) solver finds the motion of the
 //!   grasped object, which the hand follows rigidly (`P1 = T * P0`); the actions give P2..PN.
+//! - [`execute`]: IK for every pose and RRT-Connect between them (the grasped object attached
+//!   after the grasp) on a collision world made from the view, joined into one trajectory.
 //! - [`run`](mod@run): both modules in sequence, the paper's ablations (without coarse-to-fine grounding,
 //!   without constraints, without the foundation model), and the result as `plan.json`.
 //!
@@ -26,6 +28,7 @@
 
 pub mod draw;
 mod error;
+pub mod execute;
 pub mod grasping;
 pub mod grounding;
 pub mod motion;
@@ -35,6 +38,7 @@ pub mod trace;
 mod view;
 
 pub use error::{PipelineError, Stage};
+pub use execute::{Execution, ExecutionSettings, plan_execution};
 pub use grasping::{GraspOutcome, GraspSettings, task_oriented_grasp};
 pub use motion::{MotionOutcome, MotionSettings, PoseSource, TaskElement, task_aware_motion};
 pub use run::{Failure, PipelineSettings, Run, run};

@@ -50,7 +50,7 @@ pub struct MotionSettings {
     pub solver: LmSettings,
     /// Where the poses come from.
     pub source: PoseSource,
-    /// The largest paper loss accepted as satisfied.
+    /// The largest paper loss accepted as satisfied (metres and radians summed, as in the paper).
     pub max_loss: f64,
 }
 
@@ -117,14 +117,15 @@ pub fn task_aware_motion<V: Vlm>(
     instruction: &str,
     view: &View,
     grasp: &GraspOutcome,
+    same_view: bool,
     settings: &MotionSettings,
     trace: &mut Trace,
 ) -> Result<MotionOutcome, PipelineError> {
     let hand = grasp.grasp.world_from_hand;
     if settings.source == PoseSource::Rules {
-        return rule_poses(instruction, view, grasp, settings, trace);
+        return rule_poses(instruction, view, grasp, same_view, settings, trace);
     }
-    let elements = ground_task_elements(vlm, instruction, view, grasp, settings, trace)?;
+    let elements = ground_task_elements(vlm, instruction, view, grasp, same_view, settings, trace)?;
 
     let t = Instant::now();
     let annotated = draw_part_elements(
@@ -218,7 +219,12 @@ pub fn task_aware_motion<V: Vlm>(
     let solver =
         Solver::new(settings.solver).map_err(|err| PipelineError::component(Stage::Solve, err))?;
     let report = solver.solve(&problem);
-    if !report.converged() || report.loss > settings.max_loss {
+    // The paper's loss decides: an iteration cap hit at a negligible loss is still a solution.
+    let numerical = matches!(
+        report.status,
+        copa_constraints::SolveStatus::NumericalError { .. }
+    );
+    if numerical || !report.loss.is_finite() || report.loss > settings.max_loss {
         let residuals = report
             .residuals
             .iter()
@@ -255,12 +261,19 @@ fn ground_task_elements<V: Vlm>(
     instruction: &str,
     view: &View,
     grasp: &GraspOutcome,
+    same_view: bool,
     settings: &MotionSettings,
     trace: &mut Trace,
 ) -> Result<Vec<TaskElement>, PipelineError> {
     let t = Instant::now();
     let g = &settings.grounding;
-    let objects = object_marks(view, &g.objects, &g.grounding, &g.som, Stage::TaskParts)?;
+    let fresh;
+    let objects = if same_view {
+        &grasp.objects
+    } else {
+        fresh = object_marks(view, &g.objects, &g.grounding, &g.som, Stage::TaskParts)?;
+        &fresh
+    };
     // The grasped object is the mark that overlaps the grasped object's pixels most.
     let grasped_mark = objects
         .marks
@@ -325,10 +338,50 @@ fn ground_task_elements<V: Vlm>(
             chosen.push((object, picked, parts));
         }
     } else {
-        return Err(PipelineError::Input {
+        // The ablation: every object's parts at once on the whole image, one question.
+        let all: Vec<_> = objects.pieces.iter().flatten().cloned().collect();
+        let parts = part_marks(
+            view,
+            &all,
+            &g.parts,
+            &g.som,
+            f64::INFINITY,
+            Stage::TaskParts,
+        )?;
+        let file = "task_parts_all.png".to_owned();
+        let image = png_image(&parts.image)?;
+        trace.image(Stage::TaskParts, file.clone(), parts.image.clone());
+        let q = prompts::task_parts(
+            instruction,
+            &format!("the scene (the robot holds {grasped_desc})"),
+            &image,
+            count(parts.parts.len()),
+        )
+        .map_err(|source| PipelineError::Vlm {
             stage: Stage::TaskParts,
-            message: "task-part grounding without coarse-to-fine is not supported yet".into(),
-        });
+            source,
+        })?;
+        let answer = ask(vlm, trace, Stage::TaskParts, &q, &[file])?;
+        // Each chosen part belongs to the object it overlaps most.
+        let mut by_object: Vec<(usize, Vec<usize>)> = Vec::new();
+        for &l in &answer.labels {
+            let p = l as usize;
+            let mask = parts
+                .mask(p)
+                .ok_or_else(|| missing_mark(Stage::TaskParts, p))?;
+            let object = objects
+                .marks
+                .iter()
+                .max_by_key(|m| m.mask.and(mask).count())
+                .map_or(0, |m| m.number);
+            match by_object.iter_mut().find(|(o, _)| *o == object) {
+                Some((_, v)) => v.push(p),
+                None => by_object.push((object, vec![p])),
+            }
+        }
+        for (object, picked) in by_object {
+            chosen.push((object, picked, parts.clone()));
+        }
     }
     trace.time(Stage::TaskParts, t);
 
@@ -428,6 +481,7 @@ fn rule_poses(
     instruction: &str,
     view: &View,
     grasp: &GraspOutcome,
+    same_view: bool,
     settings: &MotionSettings,
     trace: &mut Trace,
 ) -> Result<MotionOutcome, PipelineError> {
@@ -437,7 +491,13 @@ fn rule_poses(
         message: e.to_string(),
     })?;
     let g = &settings.grounding;
-    let objects = object_marks(view, &g.objects, &g.grounding, &g.som, Stage::TaskParts)?;
+    let fresh;
+    let objects = if same_view {
+        &grasp.objects
+    } else {
+        fresh = object_marks(view, &g.objects, &g.grounding, &g.som, Stage::TaskParts)?;
+        &fresh
+    };
     let hand = grasp.grasp.world_from_hand;
     let centre = grasp.grasp.centre();
     let points = |mask: &copa_geom::mask::Mask| -> Vec<Point3<f64>> {

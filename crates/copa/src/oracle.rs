@@ -19,6 +19,18 @@ use crate::grasping::GraspSettings;
 use crate::grounding::{ObjectMarks, object_marks, part_marks};
 use crate::view::View;
 
+/// The constraint template of the shipped hammer example (`fixtures/captures/tabletop`): the
+/// head flat, 13 cm above the table and 9 cm from the top of the nail's block (so right above
+/// the nail, clear of its 9 cm tall tip), then a 4 cm strike down.
+pub const HAMMER_CONSTRAINTS: &str = "<Start Constraint>
+1. Surface {hammer_head.id} is parallel to the table surface.
+2. Point {hammer_head.id} is 13 cm above the table surface.
+3. Point {hammer_head.id} is 9 cm from Point {nail.id}.
+<End Constraint>
+<Start Subsequent Actions>
+1. Move down 4 cm.
+<End Subsequent Actions>";
+
 /// What the oracle should answer for one task.
 #[derive(Debug, Clone)]
 pub struct OracleTask {
@@ -40,6 +52,9 @@ struct Truth {
     parts: Vec<Segment>,
     task: OracleTask,
     objects: ObjectMarks,
+    /// Whether the task parts were asked on the whole image (then part numbers index every
+    /// object's parts at once).
+    whole: std::sync::atomic::AtomicBool,
 }
 
 impl Truth {
@@ -75,6 +90,21 @@ impl Truth {
         Ok(marks.parts.into_iter().map(|s| s.mask).collect())
     }
 
+    /// Every object's parts on the whole image (the ablation without coarse-to-fine grounding).
+    fn parts_all(&self) -> Result<Vec<Mask>, String> {
+        let all: Vec<Segment> = self.objects.pieces.iter().flatten().cloned().collect();
+        let marks = part_marks(
+            &self.view,
+            &all,
+            &self.settings.parts,
+            &self.settings.som,
+            f64::INFINITY,
+            Stage::TaskParts,
+        )
+        .map_err(|e| e.to_string())?;
+        Ok(marks.parts.into_iter().map(|s| s.mask).collect())
+    }
+
     fn answer(&self, req: &Request) -> Result<String, String> {
         let text = req.messages.first().map(|m| m.text()).unwrap_or_default();
         let object_in_question = || -> Result<usize, String> {
@@ -95,7 +125,11 @@ impl Truth {
                 Ok(labels(&[n]))
             }
             "grasp_part" => {
-                let parts = self.parts_of(object_in_question()?)?;
+                let parts = if text.contains("the object to grasp") {
+                    self.parts_all()?
+                } else {
+                    self.parts_of(object_in_question()?)?
+                };
                 let target = self.part(&self.task.grasp_part)?;
                 let k = best_overlap(parts.iter().enumerate().map(|(k, m)| (k + 1, m)), target)
                     .ok_or("the part to grasp is on no part mark")?;
@@ -113,12 +147,19 @@ impl Truth {
                 Ok(labels(&out))
             }
             "task_parts" => {
-                let n = object_in_question()?;
-                let parts = self.parts_of(n)?;
+                let whole = text.contains("close-up of the scene");
+                self.whole
+                    .store(whole, std::sync::atomic::Ordering::Relaxed);
+                let n = if whole { 0 } else { object_in_question()? };
+                let parts = if whole {
+                    self.parts_all()?
+                } else {
+                    self.parts_of(n)?
+                };
                 let mut out = Vec::new();
                 for name in &self.task.task_parts {
                     let m = self.part(name)?;
-                    if self.object_of(m) == Some(n)
+                    if (whole || self.object_of(m) == Some(n))
                         && let Some(k) =
                             best_overlap(parts.iter().enumerate().map(|(k, p)| (k + 1, p)), m)
                         && !out.contains(&k)
@@ -152,7 +193,11 @@ impl Truth {
             ) else {
                 continue;
             };
-            let parts = self.parts_of(object)?;
+            let parts = if self.whole.load(std::sync::atomic::Ordering::Relaxed) {
+                self.parts_all()?
+            } else {
+                self.parts_of(object)?
+            };
             let Some(mask) = part.checked_sub(1).and_then(|k| parts.get(k)) else {
                 continue;
             };
@@ -236,6 +281,7 @@ pub fn oracle(
         parts,
         task,
         objects,
+        whole: std::sync::atomic::AtomicBool::new(false),
     });
     Ok(Scripted::new("oracle", move |req, _| {
         truth

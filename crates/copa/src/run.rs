@@ -103,6 +103,7 @@ pub fn run<V: Vlm>(
         instruction,
         motion_view,
         &grasp,
+        std::ptr::eq(grasp_view, motion_view),
         &settings.motion,
         &mut trace,
     ) {

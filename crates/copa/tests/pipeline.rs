@@ -41,14 +41,7 @@ fn hammer_task() -> OracleTask {
     OracleTask {
         grasp_part: "hammer_handle".into(),
         task_parts: vec!["hammer_head".into(), "nail".into()],
-        constraints: "<Start Constraint>\n\
-                      1. Point {hammer_head.id} is 12 cm above the table surface.\n\
-                      2. Surface {hammer_head.id} is parallel to the table surface.\n\
-                      <End Constraint>\n\
-                      <Start Subsequent Actions>\n\
-                      1. Move down 5 cm.\n\
-                      <End Subsequent Actions>"
-            .into(),
+        constraints: copa::oracle::HAMMER_CONSTRAINTS.into(),
     }
 }
 
@@ -95,11 +88,22 @@ fn hammer_the_nail_end_to_end() {
     let head = &r.motion.elements[0];
     assert!(head.grasped && !r.motion.elements[1].grasped);
 
-    // The solve moved the head 12 cm above the table, and the hand followed rigidly.
+    // The solve moved the head 13 cm above the table and 9 cm from the nail's block, and the
+    // hand followed rigidly.
     let report = r.motion.solve.as_ref().expect("constraint mode solves");
-    assert!(report.loss < 1e-6, "loss {}", report.loss);
+    assert!(
+        report.loss < 1e-4,
+        "loss {} ({:?})",
+        report.loss,
+        report.status
+    );
     let moved = report.transform * head.element.point();
-    assert!((moved.z - 0.12).abs() < 1e-3, "head at z {}", moved.z);
+    assert!((moved.z - 0.13).abs() < 1e-3, "head at z {}", moved.z);
+    let block = r.motion.elements[1].element.point();
+    assert!(
+        ((moved - block).norm() - 0.09).abs() < 1e-3,
+        "{moved:?} vs {block:?}"
+    );
     if let PartElement::Surface { normal, .. } = &head.element {
         let n = report.transform.rotation * normal.into_inner();
         assert!(n.z.abs() > 0.999, "head normal {n:?} not vertical");
@@ -108,12 +112,12 @@ fn hammer_the_nail_end_to_end() {
     let p1 = r.motion.steps[0].world_from_hand;
     assert!((hand.translation.vector - p1.translation.vector).norm() < 1e-9);
 
-    // Poses in order; the action moved the hand 5 cm down.
+    // Poses in order; the action moved the hand 4 cm down.
     let names: Vec<String> = r.poses().into_iter().map(|(n, _, _)| n).collect();
     assert_eq!(names, ["pre-grasp", "grasp", "lift", "P1", "P2"]);
     let poses = r.poses();
     let d = poses[4].1.translation.vector - poses[3].1.translation.vector;
-    assert!((d - Vector3::new(0.0, 0.0, -0.05)).norm() < 1e-9, "{d:?}");
+    assert!((d - Vector3::new(0.0, 0.0, -0.04)).norm() < 1e-9, "{d:?}");
     // The pre-grasp pose is 10 cm back along the approach.
     let back = poses[1].1.translation.vector - poses[0].1.translation.vector;
     assert!((back.norm() - 0.10).abs() < 1e-9);
@@ -207,4 +211,89 @@ fn rule_based_poses_need_no_model_after_the_grasp() {
         - r.motion.steps[0].world_from_hand.translation.vector;
     assert!((d.z + 0.06).abs() < 1e-9 && d.xy().norm() < 1e-9, "{d:?}");
     let _ = Point3::<f64>::origin();
+}
+
+#[test]
+fn the_arm_reaches_every_pose_on_a_checked_trajectory() {
+    use copa::{ExecutionSettings, plan_execution};
+    use copa_plan::RobotCollision;
+
+    let view = view();
+    let settings = PipelineSettings::seeded(7);
+    let vlm = oracle(&view, &settings.grasp, truth(), hammer_task()).expect("oracle");
+    let vlm = Blocking::new(vlm).expect("runtime");
+    let r = run(
+        &vlm,
+        "hammer the nail into the block",
+        &view,
+        &view,
+        &settings,
+    )
+    .unwrap_or_else(|f| explain(f));
+    let robot = RobotCollision::panda().expect("shipped Panda");
+    let exec = plan_execution(&view, &[], &r, &robot, None, &ExecutionSettings::default())
+        .unwrap_or_else(|e| panic!("execution planning failed: {e}"));
+
+    // One configuration and one motion per pose, in order.
+    let names: Vec<&str> = exec
+        .configurations
+        .iter()
+        .map(|(n, _, _)| n.as_str())
+        .collect();
+    assert_eq!(names, ["pre-grasp", "grasp", "lift", "P1", "P2"]);
+    assert_eq!(exec.motions.len(), 5);
+    assert!(!exec.motions[1].holding && exec.motions[2].holding);
+
+    // Each configuration puts the TCP on its pose.
+    let tcp = copa_robot::Chain::new(robot.robot(), "panda_link0", "panda_hand_tcp").expect("tcp");
+    for ((name, q, _), (_, pose, _)) in exec.configurations.iter().zip(r.poses()) {
+        let t = tcp.fk_isometry(q).expect("fk");
+        let dp = (t.translation.vector - pose.translation.vector).norm();
+        let dr = t.rotation.angle_to(&pose.rotation);
+        assert!(dp < 1e-4 && dr < 1e-3, "{name}: {dp} m, {dr} rad off");
+    }
+
+    // The joined trajectory starts at the start, ends at the last pose, and its times increase.
+    let traj = &exec.trajectory;
+    assert_eq!(traj.positions.first(), Some(&exec.start));
+    assert_eq!(
+        traj.positions.last(),
+        exec.configurations.last().map(|c| &c.1)
+    );
+    assert!(traj.times.windows(2).all(|w| w[1] > w[0]));
+    assert_eq!(exec.hand_path.len(), traj.positions.len());
+    // Joint limits hold at every sample.
+    let chain = robot.chain();
+    for q in &traj.positions {
+        assert!(chain.within_limits(q), "{q:?} outside the limits");
+    }
+}
+
+#[test]
+fn without_coarse_to_fine_the_parts_are_chosen_on_the_whole_image() {
+    let view = view();
+    let settings = PipelineSettings::seeded(7).with_ablation(false, PoseSource::Constraints);
+    let vlm = oracle(&view, &settings.grasp, truth(), hammer_task()).expect("oracle");
+    let vlm = Blocking::new(vlm).expect("runtime");
+    let r = run(
+        &vlm,
+        "hammer the nail into the block",
+        &view,
+        &view,
+        &settings,
+    )
+    .unwrap_or_else(|f| explain(f));
+    // No object questions: one part question for the grasp, one for the task, the constraints.
+    let stages: Vec<Stage> = r.trace.exchanges.iter().map(|x| x.stage).collect();
+    assert_eq!(
+        stages,
+        [Stage::GraspPart, Stage::TaskParts, Stage::Constraints]
+    );
+    let files: Vec<&str> = r.trace.images.iter().map(|i| i.file.as_str()).collect();
+    assert!(files.contains(&"grasp_parts_all.png") && files.contains(&"task_parts_all.png"));
+    // The same elements come out: the head moves with the hand, the nail's block stays.
+    assert_eq!(r.motion.elements.len(), 2);
+    assert!(r.motion.elements[0].grasped ^ r.motion.elements[1].grasped);
+    let report = r.motion.solve.as_ref().expect("solved");
+    assert!(report.loss < 1e-4, "loss {}", report.loss);
 }

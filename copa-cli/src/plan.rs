@@ -1,0 +1,146 @@
+//! `copa plan`: plan a collision-free trajectory for the Panda in a MoveIt planning scene.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use copa_plan::{
+    Checker, PlannerSettings, RobotCollision, Sampler, load_request, load_scene, path_length,
+};
+
+use crate::exit::{bad, infeasible};
+
+/// Flags of `copa plan`.
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    /// MoveIt PlanningScene YAML (world objects, allowed collisions, attached objects).
+    #[arg(long, value_name = "FILE")]
+    scene: PathBuf,
+    /// MoveIt MotionPlanRequest YAML (start state, goal joint constraints).
+    #[arg(long, value_name = "FILE")]
+    request: PathBuf,
+    /// Print the full report and trajectory as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Seed of the planner's random choices.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Also write the JSON report and trajectory to this file.
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+    /// Planning time budget (seconds).
+    #[arg(long, default_value_t = 1.0, value_name = "S")]
+    max_time: f64,
+    /// RRT-Connect step (radians of joint-space distance).
+    #[arg(long, default_value_t = 1.0)]
+    range: f64,
+    /// Independent searches run in parallel.
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Sample with the Halton sequence instead of a random generator.
+    #[arg(long)]
+    halton: bool,
+    /// Move goals up to this far outside a joint limit onto the limit (radians).
+    #[arg(long, default_value_t = 0.0, value_name = "RAD")]
+    goal_limit_tolerance: f64,
+    /// Use the request's finger opening even beyond the URDF's limit, as MoveIt does
+    /// (MotionBenchMaker's requests open the fingers to 0.065 m; the limit is 0.04 m).
+    #[arg(long)]
+    fingers_as_given: bool,
+    /// Trajectory sampling rate (Hz).
+    #[arg(long, default_value_t = 100.0, value_name = "HZ")]
+    rate: f64,
+}
+
+/// Runs `copa plan`.
+pub fn run(a: &PlanArgs) -> Result<()> {
+    let scene = load_scene(&a.scene).map_err(bad)?;
+    let request = load_request(&a.request).map_err(bad)?;
+    if !(a.max_time.is_finite() && a.max_time > 0.0 && a.max_time < 1e6) {
+        return Err(bad(anyhow::anyhow!("--max-time must be positive")));
+    }
+    let mut robot = RobotCollision::panda().context("loading the shipped Panda")?;
+    if let Some(f) = request.start_value("panda_finger_joint1") {
+        robot = if a.fingers_as_given {
+            robot.with_joint_value_unclamped("panda_finger_joint1", f)
+        } else {
+            robot.with_joint_value("panda_finger_joint1", f)
+        }
+        .map_err(bad)?;
+    }
+    let chain = robot.chain().clone();
+    let start = request.start_arm(&chain).map_err(bad)?;
+    let goals = request.goal_configs(&chain).map_err(bad)?;
+    let checker = Checker::from_scene(&scene, robot).map_err(bad)?;
+    let settings = PlannerSettings {
+        seed: a.seed,
+        range: a.range,
+        max_time: Duration::from_secs_f64(a.max_time),
+        threads: a.threads,
+        sampler: if a.halton {
+            Sampler::Halton
+        } else {
+            Sampler::Random
+        },
+        goal_limit_tolerance: a.goal_limit_tolerance,
+        rate_hz: a.rate,
+        ..PlannerSettings::default()
+    };
+    settings.validate().map_err(bad)?;
+    let plan = copa_plan::plan(&checker, &start, &goals, &settings)?;
+    let json = serde_json::json!({
+        "scene": a.scene.display().to_string(),
+        "request": a.request.display().to_string(),
+        "joints": chain.joint_names(),
+        "seed": a.seed,
+        "plan": plan,
+    });
+    if let Some(out) = &a.out {
+        std::fs::write(out, format!("{json}\n"))
+            .with_context(|| format!("writing {}", out.display()))?;
+    }
+    let mut o = std::io::stdout().lock();
+    if a.json {
+        writeln!(o, "{json}")?;
+    } else {
+        let r = &plan.report;
+        writeln!(o, "status       {}", r.status)?;
+        writeln!(
+            o,
+            "search       {} iterations, {} nodes, {:.3} ms",
+            r.iterations,
+            r.nodes,
+            r.elapsed.as_secs_f64() * 1e3
+        )?;
+        if let (Some(s), Some(t)) = (&plan.simplify, &plan.trajectory) {
+            writeln!(
+                o,
+                "path         length {:.3} rad -> {:.3} rad, waypoints {} -> {} (simplified in {:.3} ms)",
+                path_length(&r.path),
+                s.length_after,
+                s.waypoints_before,
+                s.waypoints_after,
+                s.elapsed.as_secs_f64() * 1e3
+            )?;
+            writeln!(
+                o,
+                "trajectory   {:.3} s, {} samples at {} Hz, validated at 64 samples/rad",
+                t.duration(),
+                t.times.len(),
+                a.rate
+            )?;
+            if let Some(g) = r.goal_index {
+                writeln!(o, "goal         {g} of {}", goals.len())?;
+            }
+        }
+    }
+    if !plan.report.solved() {
+        return Err(infeasible(anyhow::anyhow!(
+            "no plan: {}",
+            plan.report.status
+        )));
+    }
+    Ok(())
+}

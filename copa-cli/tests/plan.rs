@@ -1,0 +1,146 @@
+//! `copa plan` on small MoveIt scenes written by the tests, and on bad input.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn copa(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_copa"))
+        .args(args)
+        .output()
+        .expect("copa runs")
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+fn write(name: &str, body: &str) -> String {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("copa-plan-cli");
+    std::fs::create_dir_all(&dir).expect("tmp dir");
+    let p = dir.join(name);
+    std::fs::write(&p, body).expect("write");
+    p.display().to_string()
+}
+
+const WALL_SCENE: &str = r#"
+world:
+  collision_objects:
+    - id: wall
+      primitives: [{type: box, dimensions: [0.04, 0.24, 0.8]}]
+      primitive_poses: [{position: [0.45, 0, 0.4], orientation: [0, 0, 0, 1]}]
+    - id: table
+      primitives: [{type: box, dimensions: [1.2, 1.6, 0.1]}]
+      primitive_poses: [{position: [0.5, 0, -0.06], orientation: [0, 0, 0, 1]}]
+"#;
+
+fn request(start: [f64; 7], goal: [f64; 7]) -> String {
+    let names: Vec<String> = (1..=7).map(|i| format!("panda_joint{i}")).collect();
+    let mut s = format!(
+        "start_state:\n  joint_state:\n    name: [{}]\n    position: [{}]\ngoal_constraints:\n  - joint_constraints:\n",
+        names.join(", "),
+        start.map(|v| v.to_string()).join(", ")
+    );
+    for (n, v) in names.iter().zip(goal) {
+        s.push_str(&format!("      - {{joint_name: {n}, position: {v}}}\n"));
+    }
+    s
+}
+
+const START: [f64; 7] = [-0.9, 0.5, 0.0, -1.6, 0.0, 2.1, 0.785];
+const GOAL: [f64; 7] = [0.9, 0.5, 0.0, -1.6, 0.0, 2.1, 0.785];
+
+#[test]
+fn plans_around_a_wall() {
+    let scene = write("wall_scene.yaml", WALL_SCENE);
+    let req = write("wall_request.yaml", &request(START, GOAL));
+    let out = copa(&["plan", "--scene", &scene, "--request", &req, "--seed", "4"]);
+    let stdout = text(&out.stdout);
+    assert!(out.status.success(), "{}\n{stdout}", text(&out.stderr));
+    for want in [
+        "status       solved",
+        "iterations",
+        "nodes",
+        "waypoints",
+        "trajectory",
+    ] {
+        assert!(stdout.contains(want), "missing {want:?} in\n{stdout}");
+    }
+    let json_out = write("plan_out.json", "");
+    let out = copa(&[
+        "plan",
+        "--scene",
+        &scene,
+        "--request",
+        &req,
+        "--seed",
+        "4",
+        "--json",
+        "--out",
+        &json_out,
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!(v["plan"]["report"]["status"], "solved");
+    let times = v["plan"]["trajectory"]["times"].as_array().expect("times");
+    assert!(times.len() > 10);
+    let first = &v["plan"]["trajectory"]["positions"][0];
+    assert_eq!(first[0].as_f64(), Some(-0.9));
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json_out).expect("out file")).expect("json");
+    assert_eq!(file, v);
+    // Same seed, same plan.
+    let again = copa(&[
+        "plan",
+        "--scene",
+        &scene,
+        "--request",
+        &req,
+        "--seed",
+        "4",
+        "--json",
+    ]);
+    let w: serde_json::Value = serde_json::from_slice(&again.stdout).expect("json");
+    assert_eq!(v["plan"]["path"], w["plan"]["path"]);
+}
+
+#[test]
+fn start_in_collision_exits_3_and_names_the_contact() {
+    let scene = write("wall_scene2.yaml", WALL_SCENE);
+    let req = write(
+        "collide_request.yaml",
+        &request([0.0, 0.5, 0.0, -1.6, 0.0, 2.1, 0.785], GOAL),
+    );
+    let out = copa(&["plan", "--scene", &scene, "--request", &req]);
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(stdout.contains("start in collision"), "{stdout}");
+    assert!(stdout.contains("wall"), "{stdout}");
+    assert!(text(&out.stderr).contains("no plan"));
+}
+
+#[test]
+fn bad_input_exits_2_with_file_and_line() {
+    let scene = write("broken_scene.yaml", "world:\n  collision_objects: [\n");
+    let req = write("ok_request.yaml", &request(START, GOAL));
+    let out = copa(&["plan", "--scene", &scene, "--request", &req]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert!(err.contains("broken_scene.yaml:"), "{err}");
+
+    let good = write("wall_scene3.yaml", WALL_SCENE);
+    let short =
+        request(START, GOAL).replace("      - {joint_name: panda_joint7, position: 0.785}\n", "");
+    assert_ne!(short, request(START, GOAL));
+    let req = write("short_request.yaml", &short);
+    let out = copa(&["plan", "--scene", &good, "--request", &req]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("panda_joint7") || err.contains("names"),
+        "{err}"
+    );
+
+    let out = copa(&["plan", "--scene", "no/such.yaml", "--request", &req]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("no/such.yaml"));
+}

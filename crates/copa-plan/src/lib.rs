@@ -1,0 +1,150 @@
+//! copa-plan: collision-free motion planning for a URDF arm (the Franka Panda ships with it).
+//!
+//! - [`World`]: named obstacles (boxes, spheres, cylinders, capsules, triangle meshes, voxelised
+//!   point clouds) with a bounding-volume hierarchy, built by hand or from a MoveIt scene
+//!   ([`moveit::load_scene`]); [`World::intersects_shape`] tests any parry shape exactly.
+//! - [`RobotCollision`]: the arm's chain with the fitted collision spheres of copa-robot
+//!   (bounding sphere, coarse and fine spheres per link), the SRDF's disabled pairs, velocity and
+//!   acceleration limits; [`RobotCollision::panda`] loads the shipped Panda.
+//! - [`Checker`]: world, robot, allowed-collision matrix and attached objects;
+//!   [`Checker::is_valid`] (fast, conservative, allocation-free, thread-safe),
+//!   [`Checker::check`] (names the links and objects in contact) and
+//!   [`Checker::motion_valid`] (straight joint motions at 32 samples per radian by default, the
+//!   middle first).
+//! - [`rrt_connect`], [`simplify`], [`time_parameterize`], [`validate_path`] and [`plan`], which
+//!   does them all and never returns a trajectory that fails the final check at 64 samples per
+//!   radian.
+//!
+//! ## Conventions
+//! - SI units: metres, radians, seconds. The world frame is the robot's base frame (z up).
+//! - Joint vectors hold one value per joint of the planned chain, base first (the order of
+//!   [`copa_robot::Chain::joint_names`]). Distances between configurations are Euclidean in
+//!   joint space; "resolution" is samples per radian of that distance.
+//! - Cylinders and capsules are about their local z axis; box sizes are half extents here (MoveIt
+//!   files give full extents, converted on reading).
+//! - Randomness comes from [`PlannerSettings::seed`]: the same inputs and seed give the same path.
+//!
+//! ## Geometry, precision and parry
+//! parry3d 0.25 is used because it is built on nalgebra 0.34, the workspace's version: shapes and
+//! poses cross over by a cast, with no second linear-algebra library (parry 0.31 moved to glam).
+//! The hot loop works in f32 (parry's precision) on flat arrays with closed-form sphere tests
+//! against boxes, spheres, cylinders and capsules, and parry's queries for meshes and attached
+//! objects; every sphere radius is padded by [`world::SPHERE_PAD`] (10 um) so rounding can add
+//! contacts but never hide one. All f64-to-f32 conversion lives in one private module.
+//!
+//! ## Example
+//! ```
+//! use copa_plan::{Checker, PlannerSettings, RobotCollision, World, plan};
+//! use nalgebra::{Isometry3, Vector3};
+//!
+//! let mut world = World::new();
+//! world.add_box("table", &Isometry3::translation(0.5, 0.0, -0.05), Vector3::new(0.4, 0.6, 0.05))?;
+//! let checker = Checker::new(world, RobotCollision::panda()?);
+//! let start = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+//! let goal = vec![0.8, 0.2, 0.0, -2.0, 0.0, 2.2, 0.785];
+//! let result = plan(&checker, &start, &[goal], &PlannerSettings::default())?;
+//! assert!(result.report.solved());
+//! let trajectory = result.trajectory.expect("a solved plan has a trajectory");
+//! assert!(trajectory.duration() > 0.0);
+//! # Ok::<(), copa_plan::PlanError>(())
+//! ```
+
+#![warn(missing_docs)]
+
+mod checker;
+mod convert;
+mod error;
+pub mod moveit;
+mod robot;
+mod rrt;
+mod simplify;
+mod trajectory;
+pub mod world;
+
+pub use checker::{
+    AllowedCollisions, CheckScratch, Checker, Contact, ContactKind, DEFAULT_RESOLUTION,
+    VALIDATION_RESOLUTION, Validity, distance,
+};
+pub use error::{PlanError, Result};
+pub use moveit::{
+    AttachedObject, Request, Scene, SceneObject, ShapeSpec, load_request, load_scene,
+};
+pub use robot::{
+    DEFAULT_ACCELERATION_LIMIT, PANDA_ACCELERATION_LIMITS, PANDA_FINGER_OPENING, RobotCollision,
+};
+pub use rrt::{PlanReport, PlanStatus, PlannerSettings, Sampler, rrt_connect};
+pub use simplify::{SimplifyReport, path_length, simplify};
+pub use trajectory::{Trajectory, time_parameterize, validate_path, validate_trajectory};
+pub use world::World;
+
+/// The parry3d version this crate is built on, for callers that build their own shapes.
+pub use parry3d;
+
+use serde::Serialize;
+
+/// Everything [`plan`] produced.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Plan {
+    /// The search's report (its path is the raw RRT-Connect path).
+    pub report: PlanReport,
+    /// The simplification report, when solved.
+    pub simplify: Option<SimplifyReport>,
+    /// The simplified path, when solved.
+    pub path: Vec<Vec<f64>>,
+    /// The time-parameterised trajectory, when solved; it passed [`validate_trajectory`] at
+    /// [`VALIDATION_RESOLUTION`].
+    pub trajectory: Option<Trajectory>,
+}
+
+/// Plans, simplifies, times and validates: the full pipeline.
+///
+/// A planning outcome other than success comes back as the report's status, with no path. A
+/// solved path is simplified, timed within the robot's velocity and acceleration limits (scaled
+/// by the settings) and re-validated at [`VALIDATION_RESOLUTION`]; a failure of that final
+/// check is an error, never an output.
+///
+/// # Errors
+/// [`PlanError::BadSetting`], [`PlanError::WrongDof`], [`PlanError::InvalidTrajectory`].
+pub fn plan(
+    checker: &Checker,
+    start: &[f64],
+    goals: &[Vec<f64>],
+    settings: &PlannerSettings,
+) -> Result<Plan> {
+    let report = rrt_connect(checker, start, goals, settings)?;
+    if !report.solved() {
+        return Ok(Plan {
+            report,
+            simplify: None,
+            path: Vec::new(),
+            trajectory: None,
+        });
+    }
+    let (path, simplify_report) = simplify(checker, &report.path, settings);
+    let robot = checker.robot();
+    let vel: Vec<f64> = robot
+        .velocity_limits()
+        .iter()
+        .map(|v| v * settings.velocity_scale)
+        .collect();
+    let acc: Vec<f64> = robot
+        .acceleration_limits()
+        .iter()
+        .map(|a| a * settings.acceleration_scale)
+        .collect();
+    validate_path(checker, &path, VALIDATION_RESOLUTION)?;
+    let trajectory = time_parameterize(
+        &path,
+        robot.chain().joint_names(),
+        &vel,
+        &acc,
+        settings.rate_hz,
+    )?;
+    validate_trajectory(checker, &trajectory, VALIDATION_RESOLUTION)?;
+    Ok(Plan {
+        report,
+        simplify: Some(simplify_report),
+        path,
+        trajectory: Some(trajectory),
+    })
+}

@@ -1,0 +1,436 @@
+//! The robot's collision model: a URDF chain posed by forward kinematics, with the fitted
+//! collision spheres of every link (bounding sphere, coarse spheres, fine spheres) and the SRDF.
+
+use copa_robot::{Chain, CollisionSpheres, LinkSpheres, Robot, Sphere, Srdf};
+use nalgebra::{Isometry3, IsometryMatrix3, Point3};
+
+use crate::error::{PlanError, Result};
+
+/// The Panda's acceleration limits (rad/s^2), joints 1 to 7, from Franka's published data.
+pub const PANDA_ACCELERATION_LIMITS: [f64; 7] = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0];
+
+/// The finger opening (metres per finger) used by [`RobotCollision::panda`]: fully open.
+pub const PANDA_FINGER_OPENING: f64 = 0.04;
+
+/// Acceleration limit (rad/s^2 or m/s^2) assumed for robots whose limits are not given.
+pub const DEFAULT_ACCELERATION_LIMIT: f64 = 10.0;
+
+const PANDA_URDF: &str = include_str!("../../../fixtures/robots/panda/panda.urdf");
+const PANDA_SRDF: &str = include_str!("../../../fixtures/robots/panda/panda.srdf");
+const PANDA_SPHERES: &str = include_str!("../../../fixtures/robots/panda/collision_spheres.json");
+
+/// Largest number of fine spheres in one group.
+const MAX_GROUP: usize = 24;
+
+/// Fine spheres of one link grouped around a coarse sphere, with a sphere bounding the group.
+#[derive(Debug, Clone)]
+pub(crate) struct Cluster {
+    pub bound: [f32; 4],
+    pub start: u32,
+    pub end: u32,
+}
+
+/// One link with geometry, its spheres in the frame of the chain link that carries it.
+#[derive(Debug, Clone)]
+pub(crate) struct LinkGeom {
+    pub name: String,
+    /// Index into the chain's link poses.
+    pub chain_link: usize,
+    /// The link frame in the chain link's frame (identity for links on the chain).
+    pub chain_from_link: Isometry3<f64>,
+    pub bound: [f32; 4],
+    pub clusters: Vec<Cluster>,
+    pub fine: Vec<[f32; 4]>,
+}
+
+/// A robot arm for collision checking: the chain that is planned, the links with collision
+/// spheres (those on the chain and those carried by it, such as fingers, at fixed joint values),
+/// the SRDF, and joint velocity and acceleration limits.
+#[derive(Debug, Clone)]
+pub struct RobotCollision {
+    robot: Robot,
+    chain: Chain,
+    srdf: Option<Srdf>,
+    spheres: CollisionSpheres,
+    /// One value per active joint of the robot (the chain's entries are unused).
+    fixed: Vec<f64>,
+    pub(crate) links: Vec<LinkGeom>,
+    acceleration: Vec<f64>,
+}
+
+fn s4(s: &Sphere, pose: &Isometry3<f64>) -> [f32; 4] {
+    let c = pose * s.center;
+    [c.x as f32, c.y as f32, c.z as f32, s.radius as f32]
+}
+
+impl RobotCollision {
+    /// The project's Franka Panda (shipped with the crate): chain `panda_link0` to `panda_hand`,
+    /// fingers open at [`PANDA_FINGER_OPENING`], the fitted collision spheres, the SRDF and
+    /// [`PANDA_ACCELERATION_LIMITS`].
+    ///
+    /// # Errors
+    /// Only if the shipped description were broken (the test suite loads it).
+    pub fn panda() -> Result<Self> {
+        let robot = Robot::from_urdf_str(PANDA_URDF, "panda.urdf")?;
+        let srdf = Srdf::from_str(PANDA_SRDF, "panda.srdf")?;
+        let spheres = CollisionSpheres::from_json_str(PANDA_SPHERES, "collision_spheres.json")?;
+        let chain = Chain::new(&robot, "panda_link0", "panda_hand")?;
+        Self::new(robot, chain, spheres, Some(srdf))?
+            .with_joint_value("panda_finger_joint1", PANDA_FINGER_OPENING)?
+            .with_acceleration_limits(PANDA_ACCELERATION_LIMITS.to_vec())
+    }
+
+    /// A robot from its parts. Joints off the chain start at 0 clamped to their limits (set them
+    /// with [`RobotCollision::with_joint_value`]); acceleration limits start at
+    /// [`DEFAULT_ACCELERATION_LIMIT`].
+    ///
+    /// # Errors
+    /// [`PlanError::Unknown`] when the spheres name a link the robot lacks or one not carried by
+    /// the chain.
+    pub fn new(
+        robot: Robot,
+        chain: Chain,
+        spheres: CollisionSpheres,
+        srdf: Option<Srdf>,
+    ) -> Result<Self> {
+        let fixed = robot
+            .active_joints()
+            .iter()
+            .map(|&j| {
+                let l = robot.joints()[j].limits;
+                0.0f64.clamp(l.lower.min(l.upper), l.upper.max(l.lower))
+            })
+            .collect();
+        let dof = chain.dof();
+        let mut me = Self {
+            robot,
+            chain,
+            srdf,
+            spheres,
+            fixed,
+            links: Vec::new(),
+            acceleration: vec![DEFAULT_ACCELERATION_LIMIT; dof],
+        };
+        me.rebuild()?;
+        Ok(me)
+    }
+
+    /// Reads a robot from URDF, SRDF and sphere files, planning the chain `base` to `tip`.
+    ///
+    /// # Errors
+    /// As the readers of copa-robot and [`RobotCollision::new`].
+    pub fn from_files(
+        urdf: &std::path::Path,
+        srdf: Option<&std::path::Path>,
+        spheres: &std::path::Path,
+        base: &str,
+        tip: &str,
+    ) -> Result<Self> {
+        let robot = Robot::from_urdf_file(urdf)?;
+        let srdf = srdf.map(Srdf::from_file).transpose()?;
+        let spheres = CollisionSpheres::from_file(spheres)?;
+        let chain = Chain::new(&robot, base, tip)?;
+        Self::new(robot, chain, spheres, srdf)
+    }
+
+    /// Sets a joint that is not on the chain (a finger) to a fixed value, clamped to its limits.
+    ///
+    /// # Errors
+    /// [`PlanError::Unknown`] for a joint that is not an active joint off the chain.
+    pub fn with_joint_value(self, joint: &str, value: f64) -> Result<Self> {
+        self.set_joint(joint, value, true)
+    }
+
+    /// Like [`RobotCollision::with_joint_value`] but keeps a value outside the joint's limits,
+    /// as MoveIt does with a request's start state (MotionBenchMaker opens the Panda's fingers
+    /// to 0.065 m, beyond their 0.04 m limit). Geometry checked this way is not the real
+    /// robot's when the value is out of reach.
+    ///
+    /// # Errors
+    /// [`PlanError::Unknown`] for a joint that is not an active joint off the chain.
+    pub fn with_joint_value_unclamped(self, joint: &str, value: f64) -> Result<Self> {
+        self.set_joint(joint, value, false)
+    }
+
+    fn set_joint(mut self, joint: &str, value: f64, clamp: bool) -> Result<Self> {
+        let unknown = || PlanError::Unknown {
+            kind: "joint",
+            name: joint.to_owned(),
+        };
+        let j = self.robot.joint_index(joint).ok_or_else(unknown)?;
+        let a = self
+            .robot
+            .active_joints()
+            .iter()
+            .position(|&x| x == j)
+            .ok_or_else(unknown)?;
+        if self.chain.joint_indices().contains(&j) || !value.is_finite() {
+            return Err(unknown());
+        }
+        let l = self.robot.joints()[j].limits;
+        self.fixed[a] = if clamp {
+            value.clamp(l.lower.min(l.upper), l.upper.max(l.lower))
+        } else {
+            value
+        };
+        self.rebuild()?;
+        Ok(self)
+    }
+
+    /// Replaces the acceleration limits (one positive value per chain joint).
+    ///
+    /// # Errors
+    /// [`PlanError::BadSetting`] for a wrong length or a value that is not positive.
+    pub fn with_acceleration_limits(mut self, limits: Vec<f64>) -> Result<Self> {
+        if limits.len() != self.chain.dof() || !limits.iter().all(|a| a.is_finite() && *a > 0.0) {
+            return Err(PlanError::BadSetting {
+                name: "acceleration_limits",
+                message: format!("need {} positive values, got {limits:?}", self.chain.dof()),
+            });
+        }
+        self.acceleration = limits;
+        Ok(self)
+    }
+
+    /// The planned chain.
+    #[must_use]
+    pub fn chain(&self) -> &Chain {
+        &self.chain
+    }
+
+    /// The robot description.
+    #[must_use]
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+
+    /// The SRDF, when given.
+    #[must_use]
+    pub fn srdf(&self) -> Option<&Srdf> {
+        self.srdf.as_ref()
+    }
+
+    /// The collision spheres.
+    #[must_use]
+    pub fn spheres(&self) -> &CollisionSpheres {
+        &self.spheres
+    }
+
+    /// Degrees of freedom of the chain.
+    #[must_use]
+    pub fn dof(&self) -> usize {
+        self.chain.dof()
+    }
+
+    /// Velocity limits of the chain's joints (from the URDF).
+    #[must_use]
+    pub fn velocity_limits(&self) -> &[f64] {
+        self.chain.velocity_limits()
+    }
+
+    /// Acceleration limits of the chain's joints.
+    #[must_use]
+    pub fn acceleration_limits(&self) -> &[f64] {
+        &self.acceleration
+    }
+
+    /// Names of the links with collision geometry, in checking order.
+    #[must_use]
+    pub fn geometry_links(&self) -> Vec<&str> {
+        self.links.iter().map(|l| l.name.as_str()).collect()
+    }
+
+    /// The spheres of one link (in the link's frame), as fitted.
+    #[must_use]
+    pub fn link_spheres(&self, link: &str) -> Option<&LinkSpheres> {
+        self.spheres.link(link)
+    }
+
+    /// `world_from_link` of every link with geometry at chain configuration `q` (for checks of
+    /// other geometry, such as the official meshes, against the world).
+    ///
+    /// # Errors
+    /// [`PlanError::WrongDof`] for a wrong length of `q`.
+    pub fn link_poses(&self, q: &[f64]) -> Result<Vec<(String, Isometry3<f64>)>> {
+        let chain_poses = self.chain_poses(q)?;
+        Ok(self
+            .links
+            .iter()
+            .map(|l| {
+                let m = chain_poses[l.chain_link];
+                let world_from_chain = Isometry3::from_parts(
+                    m.translation,
+                    nalgebra::UnitQuaternion::from_rotation_matrix(&m.rotation),
+                );
+                (l.name.clone(), world_from_chain * l.chain_from_link)
+            })
+            .collect())
+    }
+
+    /// `world_from_frame` of any link carried by the chain (for example a tool frame).
+    ///
+    /// # Errors
+    /// [`PlanError::Unknown`] for a link not on or below the chain, [`PlanError::WrongDof`].
+    pub fn frame_pose(&self, link: &str, q: &[f64]) -> Result<Isometry3<f64>> {
+        let (k, chain_from_frame) = self.frame_of(link)?;
+        let m = self.chain_poses(q)?[k];
+        Ok(Isometry3::from_parts(
+            m.translation,
+            nalgebra::UnitQuaternion::from_rotation_matrix(&m.rotation),
+        ) * chain_from_frame)
+    }
+
+    fn chain_poses(&self, q: &[f64]) -> Result<Vec<IsometryMatrix3<f64>>> {
+        if q.len() != self.chain.dof() {
+            return Err(PlanError::WrongDof {
+                expected: self.chain.dof(),
+                got: q.len(),
+            });
+        }
+        Ok(self.chain.link_poses(q)?)
+    }
+
+    /// The chain link carrying `link` and the link's frame in that chain link's frame.
+    pub(crate) fn frame_of(&self, link: &str) -> Result<(usize, Isometry3<f64>)> {
+        let unknown = || PlanError::Unknown {
+            kind: "link",
+            name: link.to_owned(),
+        };
+        let idx = self.robot.link_index(link).map_err(|_| unknown())?;
+        let names = self.chain.link_names();
+        let mut l = idx;
+        let ancestor = loop {
+            let name = &self.robot.links()[l].name;
+            if let Some(k) = names.iter().position(|n| n == name) {
+                break k;
+            }
+            match self.robot.links()[l].parent_joint {
+                Some(j) if !self.chain.joint_indices().contains(&j) => {
+                    l = self.robot.joints()[j].parent;
+                }
+                _ => return Err(unknown()),
+            }
+        };
+        let poses = self.robot.link_poses(&self.fixed)?;
+        let anc = self
+            .robot
+            .link_index(&names[ancestor])
+            .map_err(|_| unknown())?;
+        Ok((ancestor, poses[anc].inverse() * poses[idx]))
+    }
+
+    fn rebuild(&mut self) -> Result<()> {
+        let mut links = Vec::new();
+        for ls in &self.spheres.links {
+            let (chain_link, chain_from_link) = self.frame_of(&ls.link)?;
+            let p = &chain_from_link;
+            // Group the fine spheres by their nearest coarse sphere; each group gets a bound.
+            let mut groups: Vec<Vec<Sphere>> = vec![Vec::new(); ls.coarse.len().max(1)];
+            for s in &ls.spheres {
+                let g = ls
+                    .coarse
+                    .iter()
+                    .enumerate()
+                    .map(|(i, c)| (i, (c.center - s.center).norm() - c.radius))
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .map_or(0, |(i, _)| i);
+                groups[g].push(*s);
+            }
+            // Split large groups at the median of their longest axis, so every group is small
+            // and tight whatever the fit's coarse level looks like.
+            let mut small = Vec::new();
+            while let Some(mut g) = groups.pop() {
+                if g.len() <= MAX_GROUP {
+                    small.push(g);
+                    continue;
+                }
+                let (mut lo, mut hi) = (g[0].center, g[0].center);
+                for s in &g {
+                    lo = lo.inf(&s.center);
+                    hi = hi.sup(&s.center);
+                }
+                let ext = hi - lo;
+                let axis = ext.imax();
+                g.sort_by(|a, b| a.center[axis].total_cmp(&b.center[axis]));
+                let rest = g.split_off(g.len() / 2);
+                groups.push(g);
+                groups.push(rest);
+            }
+            small.reverse();
+            let groups = small;
+            let mut fine = Vec::new();
+            let mut clusters = Vec::new();
+            for g in groups.iter().filter(|g| !g.is_empty()) {
+                let Some(b) = Sphere::enclosing(g) else {
+                    continue;
+                };
+                let start = fine.len() as u32;
+                fine.extend(g.iter().map(|s| s4(s, p)));
+                clusters.push(Cluster {
+                    bound: s4(&b, p),
+                    start,
+                    end: fine.len() as u32,
+                });
+            }
+            // The bound must contain the fine and coarse spheres as placed here.
+            let all: Vec<Sphere> = ls
+                .spheres
+                .iter()
+                .chain(&ls.coarse)
+                .copied()
+                .chain(std::iter::once(ls.bound))
+                .collect();
+            let bound = Sphere::enclosing(&all).map_or(s4(&ls.bound, p), |b| {
+                if ls.bound.radius <= b.radius {
+                    s4(&ls.bound, p)
+                } else {
+                    s4(&b, p)
+                }
+            });
+            links.push(LinkGeom {
+                name: ls.link.clone(),
+                chain_link,
+                chain_from_link,
+                bound,
+                clusters,
+                fine,
+            });
+        }
+        // Links far along the chain move most and meet obstacles first: check them first.
+        links.sort_by_key(|l| std::cmp::Reverse(l.chain_link));
+        self.links = links;
+        Ok(())
+    }
+
+    /// The fine spheres of link `name` in world frame at `q` (centre, radius), for tests and
+    /// drawing.
+    ///
+    /// # Errors
+    /// [`PlanError::Unknown`] or [`PlanError::WrongDof`].
+    pub fn world_spheres(&self, name: &str, q: &[f64]) -> Result<Vec<(Point3<f64>, f64)>> {
+        let l = self
+            .links
+            .iter()
+            .find(|l| l.name == name)
+            .ok_or_else(|| PlanError::Unknown {
+                kind: "link",
+                name: name.to_owned(),
+            })?;
+        let poses = self.chain_poses(q)?;
+        let m = poses[l.chain_link];
+        let ls = self.spheres.link(name).ok_or_else(|| PlanError::Unknown {
+            kind: "link",
+            name: name.to_owned(),
+        })?;
+        let world_from_chain = Isometry3::from_parts(
+            m.translation,
+            nalgebra::UnitQuaternion::from_rotation_matrix(&m.rotation),
+        );
+        let pose = world_from_chain * l.chain_from_link;
+        Ok(ls
+            .spheres
+            .iter()
+            .map(|s| (pose * s.center, s.radius))
+            .collect())
+    }
+}

@@ -1,0 +1,757 @@
+//! RRT-Connect (Kuffner and LaValle, 2000): two trees, one from the start and one from every
+//! goal configuration, grown in turn towards seeded random (or Halton) samples and towards each
+//! other, with a fixed step (`range`) and motion validity at a stated resolution.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use serde::{Serialize, Serializer};
+
+use crate::checker::{Checker, Contact, DEFAULT_RESOLUTION, Validity, distance};
+use crate::error::{PlanError, Result};
+
+/// How the planner draws samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Sampler {
+    /// Uniform pseudo-random samples from a seeded PCG generator.
+    #[default]
+    Random,
+    /// The Halton sequence (prime bases), shifted by a seeded random offset.
+    Halton,
+}
+
+/// Settings of [`rrt_connect`] and of the rest of [`crate::plan`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlannerSettings {
+    /// Seed of every random choice (sampling, shortcutting).
+    pub seed: u64,
+    /// Longest step of a tree extension (radians of joint-space distance).
+    pub range: f64,
+    /// Wall-clock budget of the search.
+    #[serde(serialize_with = "secs")]
+    pub max_time: Duration,
+    /// Iteration budget of the search (one iteration = one sample).
+    pub max_iterations: usize,
+    /// Motion validity resolution: samples per radian of joint-space distance.
+    pub resolution: f64,
+    /// The sampler.
+    pub sampler: Sampler,
+    /// Independent searches run at once (seeds derived from `seed`); the result is that of the
+    /// lowest-numbered search that succeeds, so it does not depend on the thread count as long
+    /// as search 0 succeeds. 1 runs only search 0.
+    pub threads: usize,
+    /// Goals within this distance outside a joint limit (radians) are moved onto the limit;
+    /// beyond it they are reported as [`PlanStatus::GoalOutsideLimits`].
+    pub goal_limit_tolerance: f64,
+    /// Random shortcut attempts of [`crate::simplify`].
+    pub shortcut_attempts: usize,
+    /// Sampling rate of the time-parameterised trajectory (Hz).
+    pub rate_hz: f64,
+    /// Fraction of the velocity limits used by the trajectory (0 to 1].
+    pub velocity_scale: f64,
+    /// Fraction of the acceleration limits used by the trajectory (0 to 1].
+    pub acceleration_scale: f64,
+}
+
+impl Default for PlannerSettings {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            range: 1.0,
+            max_time: Duration::from_secs(1),
+            max_iterations: 100_000,
+            resolution: DEFAULT_RESOLUTION,
+            sampler: Sampler::Random,
+            threads: 1,
+            goal_limit_tolerance: 0.0,
+            shortcut_attempts: 64,
+            rate_hz: 100.0,
+            velocity_scale: 1.0,
+            acceleration_scale: 1.0,
+        }
+    }
+}
+
+impl PlannerSettings {
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`PlanError::BadSetting`] naming the first unusable value.
+    pub fn validate(&self) -> Result<()> {
+        let bad =
+            |name: &'static str, message: String| Err(PlanError::BadSetting { name, message });
+        if !(self.range.is_finite() && self.range > 0.0) {
+            return bad("range", format!("{} is not positive", self.range));
+        }
+        if !(self.resolution.is_finite() && self.resolution > 0.0) {
+            return bad("resolution", format!("{} is not positive", self.resolution));
+        }
+        if self.max_iterations == 0 {
+            return bad("max_iterations", "0".into());
+        }
+        if self.threads == 0 || self.threads > 256 {
+            return bad("threads", format!("{} is not in 1..=256", self.threads));
+        }
+        if !(self.goal_limit_tolerance.is_finite() && self.goal_limit_tolerance >= 0.0) {
+            return bad(
+                "goal_limit_tolerance",
+                format!("{} is negative", self.goal_limit_tolerance),
+            );
+        }
+        if !(self.rate_hz.is_finite() && self.rate_hz > 0.0) {
+            return bad("rate_hz", format!("{} is not positive", self.rate_hz));
+        }
+        for (name, v) in [
+            ("velocity_scale", self.velocity_scale),
+            ("acceleration_scale", self.acceleration_scale),
+        ] {
+            if !(v > 0.0 && v <= 1.0) {
+                return bad(name, format!("{v} is not in (0, 1]"));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn secs<S: Serializer>(d: &Duration, s: S) -> std::result::Result<S::Ok, S::Error> {
+    s.serialize_f64(d.as_secs_f64())
+}
+
+/// The outcome of a search.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum PlanStatus {
+    /// A path was found.
+    Solved,
+    /// The time budget ran out.
+    Timeout {
+        /// Iterations done.
+        iterations: usize,
+        /// Nodes in both trees.
+        nodes: usize,
+    },
+    /// The iteration budget ran out.
+    IterationLimit {
+        /// Iterations done.
+        iterations: usize,
+        /// Nodes in both trees.
+        nodes: usize,
+    },
+    /// The start is in collision.
+    StartInCollision {
+        /// What touches what.
+        contacts: Vec<Contact>,
+    },
+    /// A start joint is outside its limits.
+    StartOutsideLimits {
+        /// The joint.
+        joint: String,
+        /// Its value.
+        value: f64,
+        /// Lower limit.
+        lower: f64,
+        /// Upper limit.
+        upper: f64,
+    },
+    /// Every goal is in collision (the first one's contacts).
+    GoalInCollision {
+        /// Index of the goal reported.
+        goal: usize,
+        /// What touches what.
+        contacts: Vec<Contact>,
+    },
+    /// Every goal is unusable and the first is outside the joint limits.
+    GoalOutsideLimits {
+        /// Index of the goal.
+        goal: usize,
+        /// The joint.
+        joint: String,
+        /// Its value.
+        value: f64,
+        /// Lower limit.
+        lower: f64,
+        /// Upper limit.
+        upper: f64,
+    },
+    /// No goal was given.
+    NoGoal,
+}
+
+impl std::fmt::Display for PlanStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let list = |c: &[Contact]| {
+            c.iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        match self {
+            Self::Solved => write!(f, "solved"),
+            Self::Timeout { iterations, nodes } => {
+                write!(f, "timeout after {iterations} iterations ({nodes} nodes)")
+            }
+            Self::IterationLimit { iterations, nodes } => {
+                write!(f, "iteration limit {iterations} reached ({nodes} nodes)")
+            }
+            Self::StartInCollision { contacts } => {
+                write!(f, "start in collision: {}", list(contacts))
+            }
+            Self::StartOutsideLimits {
+                joint,
+                value,
+                lower,
+                upper,
+            } => write!(f, "start {joint} = {value} outside [{lower}, {upper}]"),
+            Self::GoalInCollision { goal, contacts } => {
+                write!(f, "goal {goal} in collision: {}", list(contacts))
+            }
+            Self::GoalOutsideLimits {
+                goal,
+                joint,
+                value,
+                lower,
+                upper,
+            } => write!(
+                f,
+                "goal {goal}: {joint} = {value} outside [{lower}, {upper}]"
+            ),
+            Self::NoGoal => write!(f, "no goal given"),
+        }
+    }
+}
+
+/// What [`rrt_connect`] found.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlanReport {
+    /// The outcome.
+    #[serde(flatten)]
+    pub status: PlanStatus,
+    /// Waypoints from the start to a goal (empty unless solved); consecutive waypoints are
+    /// joined by valid straight motions.
+    pub path: Vec<Vec<f64>>,
+    /// Iterations (samples) of the search that produced the answer.
+    pub iterations: usize,
+    /// Nodes in both trees of that search.
+    pub nodes: usize,
+    /// Wall-clock time of the whole call.
+    #[serde(serialize_with = "secs", rename = "elapsed_s")]
+    pub elapsed: Duration,
+    /// Which goal the path reaches.
+    pub goal_index: Option<usize>,
+    /// Which search (0 unless threads > 1 and search 0 failed).
+    pub search: usize,
+}
+
+impl PlanReport {
+    /// Whether a path was found.
+    #[must_use]
+    pub fn solved(&self) -> bool {
+        matches!(self.status, PlanStatus::Solved)
+    }
+
+    fn outcome(status: PlanStatus, started: Instant) -> Self {
+        Self {
+            status,
+            path: Vec::new(),
+            iterations: 0,
+            nodes: 0,
+            elapsed: started.elapsed(),
+            goal_index: None,
+            search: 0,
+        }
+    }
+}
+
+/// A tree stored flat: node `i` is `q[i * dof..(i + 1) * dof]`.
+struct Tree {
+    dof: usize,
+    q: Vec<f64>,
+    parent: Vec<u32>,
+    /// For goal trees, which goal each root is.
+    root_goal: Vec<u32>,
+}
+
+impl Tree {
+    fn new(dof: usize) -> Self {
+        Self {
+            dof,
+            q: Vec::with_capacity(dof * 256),
+            parent: Vec::with_capacity(256),
+            root_goal: Vec::new(),
+        }
+    }
+    fn len(&self) -> usize {
+        self.parent.len()
+    }
+    fn node(&self, i: usize) -> &[f64] {
+        &self.q[i * self.dof..(i + 1) * self.dof]
+    }
+    fn push(&mut self, q: &[f64], parent: u32) -> usize {
+        self.q.extend_from_slice(q);
+        self.parent.push(parent);
+        self.parent.len() - 1
+    }
+    fn nearest(&self, x: &[f64]) -> usize {
+        let mut best = 0;
+        let mut best_d = f64::INFINITY;
+        for (i, n) in self.q.chunks_exact(self.dof).enumerate() {
+            let mut d = 0.0;
+            for k in 0..self.dof {
+                let e = n[k] - x[k];
+                d += e * e;
+            }
+            if d < best_d {
+                best_d = d;
+                best = i;
+            }
+        }
+        best
+    }
+    /// Node indices from node `i` up to its root.
+    fn branch(&self, mut i: usize) -> Vec<usize> {
+        let mut out = vec![i];
+        while self.parent[i] != u32::MAX {
+            i = self.parent[i] as usize;
+            out.push(i);
+        }
+        out
+    }
+}
+
+#[derive(PartialEq)]
+enum Grow {
+    Trapped,
+    Advanced(usize),
+    Reached(usize),
+}
+
+struct Halton {
+    index: u64,
+    shift: Vec<f64>,
+}
+
+const PRIMES: [u64; 32] = [
+    2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71, 73, 79, 83, 89, 97,
+    101, 103, 107, 109, 113, 127, 131,
+];
+
+fn radical_inverse(mut i: u64, base: u64) -> f64 {
+    let inv = 1.0 / base as f64;
+    let mut f = inv;
+    let mut r = 0.0;
+    while i > 0 {
+        r += f * (i % base) as f64;
+        i /= base;
+        f *= inv;
+    }
+    r
+}
+
+struct Search<'a> {
+    checker: &'a Checker,
+    settings: &'a PlannerSettings,
+    rng: Pcg64Mcg,
+    halton: Option<Halton>,
+    lower: Vec<f64>,
+    span: Vec<f64>,
+    scratch: Vec<f64>,
+}
+
+impl Search<'_> {
+    fn sample(&mut self, out: &mut [f64]) {
+        if let Some(h) = &mut self.halton {
+            h.index += 1;
+            for (d, o) in out.iter_mut().enumerate() {
+                let u = radical_inverse(h.index, PRIMES[d % PRIMES.len()]) + h.shift[d];
+                *o = self.lower[d] + (u - u.floor()) * self.span[d];
+            }
+        } else {
+            for (d, o) in out.iter_mut().enumerate() {
+                *o = self.lower[d] + self.rng.random::<f64>() * self.span[d];
+            }
+        }
+    }
+
+    fn grow(&mut self, tree: &mut Tree, target: &[f64]) -> Grow {
+        let n = tree.nearest(target);
+        let from = tree.node(n);
+        let d = distance(from, target);
+        let reach = d <= self.settings.range;
+        self.scratch.clear();
+        if reach {
+            self.scratch.extend_from_slice(target);
+        } else {
+            let s = self.settings.range / d;
+            self.scratch
+                .extend(from.iter().zip(target).map(|(a, b)| a + (b - a) * s));
+        }
+        if !self
+            .checker
+            .motion_valid_at(from, &self.scratch, self.settings.resolution)
+        {
+            return Grow::Trapped;
+        }
+        let i = tree.push(&self.scratch, n as u32);
+        if reach {
+            Grow::Reached(i)
+        } else {
+            Grow::Advanced(i)
+        }
+    }
+}
+
+/// Derives the seed of search `k`.
+fn search_seed(seed: u64, k: usize) -> u64 {
+    if k == 0 {
+        return seed;
+    }
+    // splitmix64
+    let mut z = seed.wrapping_add((k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+struct SearchResult {
+    path: Option<(Vec<Vec<f64>>, usize)>,
+    iterations: usize,
+    nodes: usize,
+    timed_out: bool,
+}
+
+/// Seed, deadline and the stop signal of one search.
+#[derive(Clone, Copy)]
+struct SearchControl<'a> {
+    seed: u64,
+    deadline: Instant,
+    /// The lowest search number that has succeeded (searches above it stop).
+    stop: &'a AtomicUsize,
+    me: usize,
+}
+
+fn run_search(
+    checker: &Checker,
+    start: &[f64],
+    goals: &[(usize, Vec<f64>)],
+    settings: &PlannerSettings,
+    ctl: &SearchControl<'_>,
+) -> SearchResult {
+    let SearchControl {
+        seed,
+        deadline,
+        stop,
+        me,
+    } = *ctl;
+    let dof = start.len();
+    let chain = checker.robot().chain();
+    let lower: Vec<f64> = chain
+        .lower()
+        .iter()
+        .map(|x| x.max(-std::f64::consts::PI * 4.0))
+        .collect();
+    let span: Vec<f64> = chain
+        .upper()
+        .iter()
+        .zip(&lower)
+        .map(|(u, l)| u.min(std::f64::consts::PI * 4.0) - l)
+        .collect();
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    let halton = (settings.sampler == Sampler::Halton).then(|| Halton {
+        index: 0,
+        shift: (0..dof).map(|_| rng.random::<f64>()).collect(),
+    });
+    let mut s = Search {
+        checker,
+        settings,
+        rng,
+        halton,
+        lower,
+        span,
+        scratch: Vec::with_capacity(dof),
+    };
+    let mut ta = Tree::new(dof);
+    ta.push(start, u32::MAX);
+    let mut tb = Tree::new(dof);
+    for (g, q) in goals {
+        tb.push(q, u32::MAX);
+        tb.root_goal.push(*g as u32);
+    }
+    let mut a_is_start = true;
+    let mut sample = vec![0.0; dof];
+    let mut target = vec![0.0; dof];
+    let mut iterations = 0;
+    let mut timed_out = false;
+    let mut found = None;
+    while iterations < settings.max_iterations {
+        if iterations % 32 == 0 && (Instant::now() >= deadline || stop.load(Ordering::Relaxed) < me)
+        {
+            timed_out = true;
+            break;
+        }
+        iterations += 1;
+        s.sample(&mut sample);
+        let new = match s.grow(&mut ta, &sample) {
+            Grow::Trapped => None,
+            Grow::Advanced(i) | Grow::Reached(i) => Some(i),
+        };
+        if let Some(ia) = new {
+            target.copy_from_slice(ta.node(ia));
+            loop {
+                match s.grow(&mut tb, &target) {
+                    Grow::Trapped => break,
+                    Grow::Advanced(_) => {}
+                    Grow::Reached(ib) => {
+                        found = Some(if a_is_start { (ia, ib) } else { (ib, ia) });
+                        break;
+                    }
+                }
+            }
+        }
+        if let Some((is, ig)) = found {
+            let (ts, tg) = if a_is_start { (&ta, &tb) } else { (&tb, &ta) };
+            let mut path: Vec<Vec<f64>> = ts
+                .branch(is)
+                .into_iter()
+                .rev()
+                .map(|i| ts.node(i).to_vec())
+                .collect();
+            let goal_branch = tg.branch(ig);
+            let root = *goal_branch.last().unwrap_or(&0);
+            // The connecting node is in both trees: skip its copy in the goal tree.
+            path.extend(goal_branch.into_iter().skip(1).map(|i| tg.node(i).to_vec()));
+            let goal = tg.root_goal.get(root).map_or(0, |&g| g as usize);
+            return SearchResult {
+                path: Some((path, goal)),
+                iterations,
+                nodes: ta.len() + tb.len(),
+                timed_out: false,
+            };
+        }
+        std::mem::swap(&mut ta, &mut tb);
+        a_is_start = !a_is_start;
+    }
+    SearchResult {
+        path: None,
+        iterations,
+        nodes: ta.len() + tb.len(),
+        timed_out,
+    }
+}
+
+/// Plans a path from `start` to any of `goals` (chain joint order) with RRT-Connect.
+///
+/// The start must be valid; goals outside the limits (beyond `goal_limit_tolerance`) or in
+/// collision are dropped, and the outcome names them when none is left. A goal reachable by one
+/// straight valid motion is returned at once.
+///
+/// # Errors
+/// [`PlanError::BadSetting`] for unusable settings, [`PlanError::WrongDof`] for a start or goal
+/// of the wrong length. Every planning outcome is a [`PlanStatus`].
+pub fn rrt_connect(
+    checker: &Checker,
+    start: &[f64],
+    goals: &[Vec<f64>],
+    settings: &PlannerSettings,
+) -> Result<PlanReport> {
+    let started = Instant::now();
+    settings.validate()?;
+    let dof = checker.dof();
+    for q in std::iter::once(start).chain(goals.iter().map(Vec::as_slice)) {
+        if q.len() != dof {
+            return Err(PlanError::WrongDof {
+                expected: dof,
+                got: q.len(),
+            });
+        }
+    }
+    let start_validity = if checker.is_valid(start) {
+        Validity::Valid
+    } else {
+        checker.check(start)
+    };
+    match start_validity {
+        Validity::Valid => {}
+        Validity::OutsideLimits {
+            joint,
+            value,
+            lower,
+            upper,
+        } => {
+            return Ok(PlanReport::outcome(
+                PlanStatus::StartOutsideLimits {
+                    joint,
+                    value,
+                    lower,
+                    upper,
+                },
+                started,
+            ));
+        }
+        Validity::Collision { contacts } => {
+            return Ok(PlanReport::outcome(
+                PlanStatus::StartInCollision { contacts },
+                started,
+            ));
+        }
+        Validity::WrongDof { expected, got } => return Err(PlanError::WrongDof { expected, got }),
+    }
+    if goals.is_empty() {
+        return Ok(PlanReport::outcome(PlanStatus::NoGoal, started));
+    }
+    let chain = checker.robot().chain();
+    let mut usable = Vec::new();
+    let mut first_problem: Option<PlanStatus> = None;
+    for (g, goal) in goals.iter().enumerate() {
+        let mut q = goal.clone();
+        for (i, v) in q.iter_mut().enumerate() {
+            let (lo, hi) = (chain.lower()[i], chain.upper()[i]);
+            let tol = settings.goal_limit_tolerance;
+            if *v < lo && *v >= lo - tol {
+                *v = lo;
+            } else if *v > hi && *v <= hi + tol {
+                *v = hi;
+            }
+        }
+        let validity = if checker.is_valid(&q) {
+            Validity::Valid
+        } else {
+            checker.check(&q)
+        };
+        match validity {
+            Validity::Valid => usable.push((g, q)),
+            Validity::OutsideLimits {
+                joint,
+                value,
+                lower,
+                upper,
+            } => {
+                first_problem.get_or_insert(PlanStatus::GoalOutsideLimits {
+                    goal: g,
+                    joint,
+                    value,
+                    lower,
+                    upper,
+                });
+            }
+            Validity::Collision { contacts } => {
+                first_problem.get_or_insert(PlanStatus::GoalInCollision { goal: g, contacts });
+            }
+            Validity::WrongDof { expected, got } => {
+                return Err(PlanError::WrongDof { expected, got });
+            }
+        }
+    }
+    if usable.is_empty() {
+        return Ok(PlanReport::outcome(
+            first_problem.unwrap_or(PlanStatus::NoGoal),
+            started,
+        ));
+    }
+    for (g, q) in &usable {
+        if checker.motion_valid_at(start, q, settings.resolution) {
+            return Ok(PlanReport {
+                status: PlanStatus::Solved,
+                path: vec![start.to_vec(), q.clone()],
+                iterations: 0,
+                nodes: 1 + usable.len(),
+                elapsed: started.elapsed(),
+                goal_index: Some(*g),
+                search: 0,
+            });
+        }
+    }
+    let deadline = started + settings.max_time;
+    let stop = AtomicUsize::new(usize::MAX);
+    let results: Vec<SearchResult> = if settings.threads == 1 {
+        vec![run_search(
+            checker,
+            start,
+            &usable,
+            settings,
+            &SearchControl {
+                seed: settings.seed,
+                deadline,
+                stop: &stop,
+                me: 0,
+            },
+        )]
+    } else {
+        std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..settings.threads)
+                .map(|k| {
+                    let stop = &stop;
+                    let usable = &usable;
+                    scope.spawn(move || {
+                        let r = run_search(
+                            checker,
+                            start,
+                            usable,
+                            settings,
+                            &SearchControl {
+                                seed: search_seed(settings.seed, k),
+                                deadline,
+                                stop,
+                                me: k,
+                            },
+                        );
+                        if r.path.is_some() {
+                            stop.fetch_min(k, Ordering::Relaxed);
+                        }
+                        r
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join().unwrap_or(SearchResult {
+                        path: None,
+                        iterations: 0,
+                        nodes: 0,
+                        timed_out: false,
+                    })
+                })
+                .collect()
+        })
+    };
+    let winner = results.iter().position(|r| r.path.is_some());
+    let elapsed = started.elapsed();
+    if let Some(k) = winner {
+        let r = &results[k];
+        let (path, goal) = r.path.clone().unwrap_or_default();
+        return Ok(PlanReport {
+            status: PlanStatus::Solved,
+            path,
+            iterations: r.iterations,
+            nodes: r.nodes,
+            elapsed,
+            goal_index: Some(goal),
+            search: k,
+        });
+    }
+    let r = &results[0];
+    let status = if r.timed_out {
+        PlanStatus::Timeout {
+            iterations: r.iterations,
+            nodes: r.nodes,
+        }
+    } else {
+        PlanStatus::IterationLimit {
+            iterations: r.iterations,
+            nodes: r.nodes,
+        }
+    };
+    Ok(PlanReport {
+        status,
+        path: Vec::new(),
+        iterations: r.iterations,
+        nodes: r.nodes,
+        elapsed,
+        goal_index: None,
+        search: 0,
+    })
+}

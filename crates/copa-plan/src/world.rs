@@ -1,0 +1,859 @@
+//! The collision world: named objects made of boxes, spheres, cylinders, capsules, triangle
+//! meshes and voxelised point clouds, with a bounding-volume hierarchy as the broad phase.
+//!
+//! Every shape is kept twice: as a parry shape (the exact geometry, for
+//! [`World::intersects_shape`]) and as a compact f32 primitive for the sphere queries of the
+//! robot check. A sphere query is exact for boxes, spheres, cylinders and capsules (closed-form
+//! distance of a point to the solid) and uses parry for meshes; radii are padded by
+//! [`SPHERE_PAD`] so that f32 rounding can only add contacts, never remove them.
+
+use std::collections::BTreeSet;
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use parry3d::math::Isometry as PIso;
+use parry3d::shape::{Ball, Capsule, Cuboid, Cylinder, Shape, SharedShape, TriMesh};
+
+use crate::convert::{Pose32, aabb_arrays, p32, parry_from_iso, pose32_from_iso};
+use crate::error::{PlanError, Result};
+use crate::moveit::{Scene, ShapeSpec};
+
+/// Padding added to every sphere radius in the fast tests (metres): it covers the rounding of
+/// f32 arithmetic over a workspace of a few metres, so the fast answer is never "free" where the
+/// exact one is "in contact".
+pub const SPHERE_PAD: f32 = 1e-5;
+
+/// Leaves of the hierarchy hold at most this many obstacles.
+const LEAF_SIZE: usize = 4;
+
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Prim {
+    /// An axis-aligned box (voxels).
+    Aabb {
+        lo: [f32; 3],
+        hi: [f32; 3],
+    },
+    /// An oriented box: `inv` maps world points into the box frame.
+    Box {
+        inv: Pose32,
+        half: [f32; 3],
+    },
+    Sphere {
+        c: [f32; 3],
+        r: f32,
+    },
+    /// A cylinder about the local z axis.
+    Cylinder {
+        inv: Pose32,
+        r: f32,
+        hh: f32,
+    },
+    /// A capsule between two points.
+    Capsule {
+        a: [f32; 3],
+        b: [f32; 3],
+        r: f32,
+    },
+    /// A mesh, tested with parry (the index into `exact`).
+    Mesh {
+        exact: u32,
+    },
+}
+
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Obstacle {
+    pub object: u32,
+    /// Index into `World::exact`.
+    pub exact: u32,
+    pub prim: Prim,
+    pub lo: [f32; 3],
+    pub hi: [f32; 3],
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    lo: [f32; 3],
+    hi: [f32; 3],
+    /// First item of a leaf, or the left child of an inner node (the right one follows it).
+    first: u32,
+    /// Items of a leaf; 0 for an inner node.
+    count: u32,
+}
+
+/// A collision world in the robot's base frame (metres).
+///
+/// Objects have string ids; an object may hold several shapes (adding a shape with an existing
+/// id extends that object).
+#[derive(Clone, Default)]
+pub struct World {
+    ids: Vec<String>,
+    /// Every shape in insertion order.
+    items: Vec<Obstacle>,
+    /// The exact parry geometry, `(world_from_shape, shape)`, indexed by `Obstacle::exact`.
+    exact: Vec<(PIso<f32>, SharedShape)>,
+    /// `items` in hierarchy order.
+    sorted: Vec<Obstacle>,
+    nodes: Vec<Node>,
+}
+
+impl std::fmt::Debug for World {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("World")
+            .field("objects", &self.ids)
+            .field("shapes", &self.items.len())
+            .field("nodes", &self.nodes.len())
+            .finish()
+    }
+}
+
+fn finite_pos(x: f64) -> bool {
+    x.is_finite() && x >= 0.0
+}
+
+fn rotate_extent(pose: &Pose32, half: [f32; 3]) -> [f32; 3] {
+    let mut e = [0.0f32; 3];
+    for (i, ei) in e.iter_mut().enumerate() {
+        *ei = pose.r[i][0].abs() * half[0]
+            + pose.r[i][1].abs() * half[1]
+            + pose.r[i][2].abs() * half[2];
+    }
+    e
+}
+
+impl World {
+    /// An empty world.
+    #[must_use]
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The world of a MoveIt scene: every collision object with its id (attached objects are
+    /// not part of the world; see [`crate::Checker::from_scene`]).
+    ///
+    /// # Errors
+    /// [`PlanError::BadShape`] for an unusable shape.
+    pub fn from_scene(scene: &Scene) -> Result<Self> {
+        let mut w = Self::new();
+        for o in &scene.objects {
+            for (pose, shape) in &o.shapes {
+                w.push_shape(&o.id, pose, shape)?;
+            }
+        }
+        w.rebuild();
+        Ok(w)
+    }
+
+    /// The object ids, in the order they were first added.
+    #[must_use]
+    pub fn object_ids(&self) -> &[String] {
+        &self.ids
+    }
+
+    /// The number of shapes (a voxelised cloud counts one per voxel).
+    #[must_use]
+    pub fn shape_count(&self) -> usize {
+        self.items.len()
+    }
+
+    /// Whether the world has no shapes.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.items.is_empty()
+    }
+
+    /// Adds a shape to object `id`, posed by `world_from_shape`.
+    ///
+    /// # Errors
+    /// [`PlanError::BadShape`] for non-finite or negative sizes or a broken mesh.
+    pub fn add_shape(
+        &mut self,
+        id: &str,
+        world_from_shape: &Isometry3<f64>,
+        shape: &ShapeSpec,
+    ) -> Result<()> {
+        self.push_shape(id, world_from_shape, shape)?;
+        self.rebuild();
+        Ok(())
+    }
+
+    /// Adds a box with the given half extents.
+    ///
+    /// # Errors
+    /// [`PlanError::BadShape`] for non-finite or negative sizes.
+    pub fn add_box(
+        &mut self,
+        id: &str,
+        world_from_box: &Isometry3<f64>,
+        half_extents: Vector3<f64>,
+    ) -> Result<()> {
+        self.add_shape(id, world_from_box, &ShapeSpec::Box { half_extents })
+    }
+
+    /// Adds a sphere.
+    ///
+    /// # Errors
+    /// [`PlanError::BadShape`] for a non-finite centre or radius.
+    pub fn add_sphere(&mut self, id: &str, center: Point3<f64>, radius: f64) -> Result<()> {
+        self.add_shape(
+            id,
+            &Isometry3::translation(center.x, center.y, center.z),
+            &ShapeSpec::Sphere { radius },
+        )
+    }
+
+    /// Adds a cylinder about the local z axis.
+    ///
+    /// # Errors
+    /// [`PlanError::BadShape`] for non-finite or negative sizes.
+    pub fn add_cylinder(
+        &mut self,
+        id: &str,
+        world_from_cylinder: &Isometry3<f64>,
+        radius: f64,
+        half_height: f64,
+    ) -> Result<()> {
+        self.add_shape(
+            id,
+            world_from_cylinder,
+            &ShapeSpec::Cylinder {
+                radius,
+                half_height,
+            },
+        )
+    }
+
+    /// Adds a capsule about the local z axis.
+    ///
+    /// # Errors
+    /// [`PlanError::BadShape`] for non-finite or negative sizes.
+    pub fn add_capsule(
+        &mut self,
+        id: &str,
+        world_from_capsule: &Isometry3<f64>,
+        radius: f64,
+        half_height: f64,
+    ) -> Result<()> {
+        self.add_shape(
+            id,
+            world_from_capsule,
+            &ShapeSpec::Capsule {
+                radius,
+                half_height,
+            },
+        )
+    }
+
+    /// Adds a triangle mesh (a surface).
+    ///
+    /// # Errors
+    /// [`PlanError::BadShape`] for non-finite vertices, indices out of range or no triangles.
+    pub fn add_trimesh(
+        &mut self,
+        id: &str,
+        world_from_mesh: &Isometry3<f64>,
+        vertices: Vec<Point3<f64>>,
+        triangles: Vec<[u32; 3]>,
+    ) -> Result<()> {
+        self.add_shape(
+            id,
+            world_from_mesh,
+            &ShapeSpec::TriMesh {
+                vertices,
+                triangles,
+            },
+        )
+    }
+
+    /// Adds a point cloud (world frame) as the occupied cubes of a voxel grid with side
+    /// `voxel_size`; non-finite points are skipped. Returns the number of voxels.
+    ///
+    /// # Errors
+    /// [`PlanError::BadShape`] when `voxel_size` is not positive and finite.
+    pub fn add_point_cloud(
+        &mut self,
+        id: &str,
+        points: &[Point3<f64>],
+        voxel_size: f64,
+    ) -> Result<usize> {
+        if !(voxel_size.is_finite() && voxel_size > 0.0) {
+            return Err(PlanError::BadShape {
+                object: id.to_owned(),
+                message: format!("voxel size {voxel_size} is not positive"),
+            });
+        }
+        let cells: BTreeSet<[i64; 3]> = points
+            .iter()
+            .filter(|p| p.coords.iter().all(|x| x.is_finite()))
+            .map(|p| {
+                [
+                    (p.x / voxel_size).floor() as i64,
+                    (p.y / voxel_size).floor() as i64,
+                    (p.z / voxel_size).floor() as i64,
+                ]
+            })
+            .collect();
+        let object = self.object_index(id);
+        let h = (voxel_size * 0.5) as f32;
+        let cube = SharedShape::new(Cuboid::new(Vector3::repeat(h)));
+        for c in &cells {
+            let centre = Point3::new(
+                (c[0] as f64 + 0.5) * voxel_size,
+                (c[1] as f64 + 0.5) * voxel_size,
+                (c[2] as f64 + 0.5) * voxel_size,
+            );
+            let cc = p32(&centre);
+            let lo = [cc[0] - h, cc[1] - h, cc[2] - h];
+            let hi = [cc[0] + h, cc[1] + h, cc[2] + h];
+            let exact = self.exact.len() as u32;
+            self.exact.push((
+                parry_from_iso(&Isometry3::translation(centre.x, centre.y, centre.z)),
+                cube.clone(),
+            ));
+            self.items.push(Obstacle {
+                object,
+                exact,
+                prim: Prim::Aabb { lo, hi },
+                lo,
+                hi,
+            });
+        }
+        self.rebuild();
+        Ok(cells.len())
+    }
+
+    fn object_index(&mut self, id: &str) -> u32 {
+        if let Some(i) = self.ids.iter().position(|x| x == id) {
+            return i as u32;
+        }
+        self.ids.push(id.to_owned());
+        (self.ids.len() - 1) as u32
+    }
+
+    fn push_shape(&mut self, id: &str, pose: &Isometry3<f64>, shape: &ShapeSpec) -> Result<()> {
+        let bad = |message: String| PlanError::BadShape {
+            object: id.to_owned(),
+            message,
+        };
+        if !(pose.translation.vector.iter().all(|x| x.is_finite())
+            && pose.rotation.coords.iter().all(|x| x.is_finite()))
+        {
+            return Err(bad("pose is not finite".into()));
+        }
+        let p32pose = pose32_from_iso(pose);
+        let piso = parry_from_iso(pose);
+        let (prim, shared): (Prim, SharedShape) = match shape {
+            ShapeSpec::Box { half_extents } => {
+                if !half_extents.iter().all(|&x| finite_pos(x)) {
+                    return Err(bad(format!("box half extents {half_extents:?}")));
+                }
+                let half = [
+                    half_extents.x as f32,
+                    half_extents.y as f32,
+                    half_extents.z as f32,
+                ];
+                (
+                    Prim::Box {
+                        inv: p32pose.inverse(),
+                        half,
+                    },
+                    SharedShape::new(Cuboid::new(half_extents.cast::<f32>())),
+                )
+            }
+            ShapeSpec::Sphere { radius } => {
+                if !finite_pos(*radius) {
+                    return Err(bad(format!("sphere radius {radius}")));
+                }
+                (
+                    Prim::Sphere {
+                        c: p32pose.t,
+                        r: *radius as f32,
+                    },
+                    SharedShape::new(Ball::new(*radius as f32)),
+                )
+            }
+            ShapeSpec::Cylinder {
+                radius,
+                half_height,
+            } => {
+                if !(finite_pos(*radius) && finite_pos(*half_height)) {
+                    return Err(bad(format!(
+                        "cylinder radius {radius}, half height {half_height}"
+                    )));
+                }
+                (
+                    Prim::Cylinder {
+                        inv: p32pose.inverse(),
+                        r: *radius as f32,
+                        hh: *half_height as f32,
+                    },
+                    SharedShape::new(Cylinder::new(*half_height as f32, *radius as f32)),
+                )
+            }
+            ShapeSpec::Capsule {
+                radius,
+                half_height,
+            } => {
+                if !(finite_pos(*radius) && finite_pos(*half_height)) {
+                    return Err(bad(format!(
+                        "capsule radius {radius}, half height {half_height}"
+                    )));
+                }
+                let a = pose * Point3::new(0.0, 0.0, -half_height);
+                let b = pose * Point3::new(0.0, 0.0, *half_height);
+                (
+                    Prim::Capsule {
+                        a: p32(&a),
+                        b: p32(&b),
+                        r: *radius as f32,
+                    },
+                    SharedShape::new(Capsule::new_z(*half_height as f32, *radius as f32)),
+                )
+            }
+            ShapeSpec::TriMesh {
+                vertices,
+                triangles,
+            } => {
+                if triangles.is_empty() {
+                    return Err(bad("mesh has no triangles".into()));
+                }
+                if !vertices
+                    .iter()
+                    .all(|v| v.coords.iter().all(|x| x.is_finite()))
+                {
+                    return Err(bad("mesh vertex is not finite".into()));
+                }
+                if let Some(t) = triangles
+                    .iter()
+                    .find(|t| t.iter().any(|&i| i as usize >= vertices.len()))
+                {
+                    return Err(bad(format!(
+                        "triangle {t:?} indexes beyond {} vertices",
+                        vertices.len()
+                    )));
+                }
+                let verts = vertices.iter().map(|v| v.cast::<f32>()).collect();
+                let mesh = TriMesh::new(verts, triangles.clone())
+                    .map_err(|e| bad(format!("mesh: {e}")))?;
+                (
+                    Prim::Mesh {
+                        exact: self.exact.len() as u32,
+                    },
+                    SharedShape::new(mesh),
+                )
+            }
+        };
+        // parry's cylinder axis is y; ours is z.
+        let exact_pose = if matches!(shape, ShapeSpec::Cylinder { .. }) {
+            piso * PIso::rotation(Vector3::x() * std::f32::consts::FRAC_PI_2)
+        } else {
+            piso
+        };
+        let (lo, hi) = match &prim {
+            Prim::Box { half, .. } => {
+                let e = rotate_extent(&p32pose, *half);
+                let c = p32pose.t;
+                (
+                    [c[0] - e[0], c[1] - e[1], c[2] - e[2]],
+                    [c[0] + e[0], c[1] + e[1], c[2] + e[2]],
+                )
+            }
+            _ => aabb_arrays(&shared.compute_aabb(&exact_pose)),
+        };
+        let object = self.object_index(id);
+        let exact = self.exact.len() as u32;
+        self.exact.push((exact_pose, shared));
+        self.items.push(Obstacle {
+            object,
+            exact,
+            prim,
+            lo,
+            hi,
+        });
+        Ok(())
+    }
+
+    /// Rebuilds the hierarchy over every shape (median split on the longest axis).
+    fn rebuild(&mut self) {
+        self.sorted = self.items.clone();
+        self.nodes.clear();
+        if self.sorted.is_empty() {
+            return;
+        }
+        self.nodes.push(Node {
+            lo: [0.0; 3],
+            hi: [0.0; 3],
+            first: 0,
+            count: 0,
+        });
+        let n = self.sorted.len();
+        self.build(0, 0, n);
+    }
+
+    fn build(&mut self, node: usize, start: usize, end: usize) {
+        let mut lo = [f32::INFINITY; 3];
+        let mut hi = [f32::NEG_INFINITY; 3];
+        for o in &self.sorted[start..end] {
+            for k in 0..3 {
+                lo[k] = lo[k].min(o.lo[k]);
+                hi[k] = hi[k].max(o.hi[k]);
+            }
+        }
+        self.nodes[node].lo = lo;
+        self.nodes[node].hi = hi;
+        if end - start <= LEAF_SIZE {
+            self.nodes[node].first = start as u32;
+            self.nodes[node].count = (end - start) as u32;
+            return;
+        }
+        let ext = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
+        let axis = if ext[0] >= ext[1] && ext[0] >= ext[2] {
+            0
+        } else if ext[1] >= ext[2] {
+            1
+        } else {
+            2
+        };
+        let mid = start + (end - start) / 2;
+        self.sorted[start..end].select_nth_unstable_by(mid - start, |a, b| {
+            (a.lo[axis] + a.hi[axis]).total_cmp(&(b.lo[axis] + b.hi[axis]))
+        });
+        let left = self.nodes.len();
+        let blank = Node {
+            lo: [0.0; 3],
+            hi: [0.0; 3],
+            first: 0,
+            count: 0,
+        };
+        self.nodes.push(blank);
+        self.nodes.push(blank);
+        self.nodes[node].first = left as u32;
+        self.nodes[node].count = 0;
+        self.build(left, start, mid);
+        self.build(left + 1, mid, end);
+    }
+
+    /// The first object (its index) whose shapes touch the sphere, skipping objects for which
+    /// `skip` says true. The radius is padded by [`SPHERE_PAD`].
+    #[inline]
+    pub(crate) fn sphere_hit(
+        &self,
+        c: [f32; 3],
+        r: f32,
+        skip: impl Fn(u32) -> bool,
+    ) -> Option<u32> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let r = r + SPHERE_PAD;
+        let r2 = r * r;
+        let mut stack = [0u32; 64];
+        let mut top = 1usize;
+        while top > 0 {
+            top -= 1;
+            let node = &self.nodes[stack[top] as usize];
+            if box_dist2(c, node.lo, node.hi) > r2 {
+                continue;
+            }
+            if node.count == 0 {
+                if top + 2 <= stack.len() {
+                    stack[top] = node.first;
+                    stack[top + 1] = node.first + 1;
+                    top += 2;
+                }
+                continue;
+            }
+            let first = node.first as usize;
+            for o in &self.sorted[first..first + node.count as usize] {
+                if box_dist2(c, o.lo, o.hi) <= r2
+                    && !skip(o.object)
+                    && self.prim_hit(&o.prim, c, r, r2)
+                {
+                    return Some(o.object);
+                }
+            }
+        }
+        None
+    }
+
+    /// Collects into `out` the hierarchy-order indices of the shapes (not skipped) that touch
+    /// the sphere; returns how many there are, which may exceed `out.len()` (then `out` holds
+    /// only the first ones and the caller must fall back to [`World::sphere_hit`]).
+    #[inline]
+    pub(crate) fn collect(
+        &self,
+        c: [f32; 3],
+        r: f32,
+        skip: impl Fn(u32) -> bool,
+        out: &mut [u32],
+    ) -> usize {
+        if self.nodes.is_empty() {
+            return 0;
+        }
+        let r = r + SPHERE_PAD;
+        let r2 = r * r;
+        let mut stack = [0u32; 48];
+        let mut top = 1usize;
+        let mut n = 0;
+        while top > 0 {
+            top -= 1;
+            let node = &self.nodes[stack[top] as usize];
+            if box_dist2(c, node.lo, node.hi) > r2 {
+                continue;
+            }
+            if node.count == 0 {
+                if top + 2 <= stack.len() {
+                    stack[top] = node.first;
+                    stack[top + 1] = node.first + 1;
+                    top += 2;
+                } else {
+                    // Deeper than the stack: report an overflow so the caller falls back.
+                    return out.len() + 1;
+                }
+                continue;
+            }
+            let first = node.first as usize;
+            for (k, o) in self.sorted[first..first + node.count as usize]
+                .iter()
+                .enumerate()
+            {
+                if box_dist2(c, o.lo, o.hi) <= r2
+                    && !skip(o.object)
+                    && self.prim_hit(&o.prim, c, r, r2)
+                {
+                    if n < out.len() {
+                        out[n] = (first + k) as u32;
+                    }
+                    n += 1;
+                }
+            }
+        }
+        n
+    }
+
+    /// The candidates (hierarchy-order indices) among `cands` that touch the sphere, into `out`
+    /// (which must be at least as long as `cands`); returns how many.
+    #[inline]
+    pub(crate) fn filter(&self, cands: &[u32], c: [f32; 3], r: f32, out: &mut [u32]) -> usize {
+        let r = r + SPHERE_PAD;
+        let r2 = r * r;
+        let mut n = 0;
+        for &i in cands {
+            let o = &self.sorted[i as usize];
+            if box_dist2(c, o.lo, o.hi) <= r2 && self.prim_hit(&o.prim, c, r, r2) {
+                out[n] = i;
+                n += 1;
+            }
+        }
+        n
+    }
+
+    /// The object of the first candidate that touches the sphere.
+    #[inline]
+    pub(crate) fn hit_among(&self, cands: &[u32], c: [f32; 3], r: f32) -> Option<u32> {
+        let r = r + SPHERE_PAD;
+        let r2 = r * r;
+        for &i in cands {
+            let o = &self.sorted[i as usize];
+            if box_dist2(c, o.lo, o.hi) <= r2 && self.prim_hit(&o.prim, c, r, r2) {
+                return Some(o.object);
+            }
+        }
+        None
+    }
+
+    #[inline]
+    fn prim_hit(&self, prim: &Prim, c: [f32; 3], r: f32, r2: f32) -> bool {
+        match *prim {
+            Prim::Aabb { lo, hi } => box_dist2(c, lo, hi) <= r2,
+            Prim::Box { inv, half } => {
+                let p = inv.apply(c);
+                let mut d2 = 0.0;
+                for k in 0..3 {
+                    let d = (p[k].abs() - half[k]).max(0.0);
+                    d2 += d * d;
+                }
+                d2 <= r2
+            }
+            Prim::Sphere { c: s, r: rs } => {
+                let d = [c[0] - s[0], c[1] - s[1], c[2] - s[2]];
+                let rr = r + rs;
+                d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= rr * rr
+            }
+            Prim::Cylinder { inv, r: rc, hh } => {
+                let p = inv.apply(c);
+                let radial = (p[0] * p[0] + p[1] * p[1]).sqrt();
+                let dr = (radial - rc).max(0.0);
+                let dz = (p[2].abs() - hh).max(0.0);
+                dr * dr + dz * dz <= r2
+            }
+            Prim::Capsule { a, b, r: rc } => {
+                let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+                let ac = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+                let len2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
+                let t = if len2 > 0.0 {
+                    ((ac[0] * ab[0] + ac[1] * ab[1] + ac[2] * ab[2]) / len2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let d = [ac[0] - t * ab[0], ac[1] - t * ab[1], ac[2] - t * ab[2]];
+                let rr = r + rc;
+                d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= rr * rr
+            }
+            Prim::Mesh { exact } => {
+                let (pose, shape) = &self.exact[exact as usize];
+                let ball = Ball::new(r);
+                let at = PIso::translation(c[0], c[1], c[2]);
+                parry3d::query::intersection_test(&at, &ball, pose, shape.as_ref()).unwrap_or(true)
+            }
+        }
+    }
+
+    /// Whether a sphere (world frame) touches any object; returns the first object's id.
+    #[must_use]
+    pub fn sphere_collides(&self, center: &Point3<f64>, radius: f64) -> Option<&str> {
+        self.sphere_hit(p32(center), radius as f32, |_| false)
+            .map(|i| self.ids[i as usize].as_str())
+    }
+
+    /// The exact test of any parry shape, posed by `world_from_shape`, against the world:
+    /// the id of the first object it intersects, or `None` when it is free. A pair parry cannot
+    /// test counts as intersecting.
+    #[must_use]
+    pub fn intersects_shape(
+        &self,
+        shape: &dyn Shape,
+        world_from_shape: &Isometry3<f64>,
+    ) -> Option<&str> {
+        self.intersects_shape_at(shape, &parry_from_iso(world_from_shape), |_| false)
+            .map(|i| self.ids[i as usize].as_str())
+    }
+
+    /// The exact test of a parry shape at a parry pose, skipping objects for which `skip` is true;
+    /// returns the object index.
+    pub(crate) fn intersects_shape_at(
+        &self,
+        shape: &dyn Shape,
+        pose: &PIso<f32>,
+        skip: impl Fn(u32) -> bool,
+    ) -> Option<u32> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let (lo, hi) = aabb_arrays(&shape.compute_aabb(pose));
+        let mut stack = vec![0u32];
+        while let Some(n) = stack.pop() {
+            let node = &self.nodes[n as usize];
+            if !boxes_overlap(lo, hi, node.lo, node.hi) {
+                continue;
+            }
+            if node.count == 0 {
+                stack.push(node.first);
+                stack.push(node.first + 1);
+                continue;
+            }
+            let first = node.first as usize;
+            for o in &self.sorted[first..first + node.count as usize] {
+                if !boxes_overlap(lo, hi, o.lo, o.hi) || skip(o.object) {
+                    continue;
+                }
+                let (opose, oshape) = &self.exact[o.exact as usize];
+                if parry3d::query::intersection_test(pose, shape, opose, oshape.as_ref())
+                    .unwrap_or(true)
+                {
+                    return Some(o.object);
+                }
+            }
+        }
+        None
+    }
+
+    /// The exact test of one ball (parry, no padding), for reference checks.
+    pub(crate) fn ball_exact(
+        &self,
+        c: [f32; 3],
+        r: f32,
+        skip: impl Fn(u32) -> bool,
+    ) -> Option<u32> {
+        let ball = Ball::new(r);
+        let at = PIso::translation(c[0], c[1], c[2]);
+        self.intersects_shape_at(&ball, &at, skip)
+    }
+
+    /// The smallest distance (metres) from a parry shape posed by `world_from_shape` to any
+    /// object, with that object's id; 0 when they intersect, `None` for an empty world.
+    #[must_use]
+    pub fn distance_to_shape(
+        &self,
+        shape: &dyn Shape,
+        world_from_shape: &Isometry3<f64>,
+    ) -> Option<(f64, &str)> {
+        let pose = parry_from_iso(world_from_shape);
+        let mut best: Option<(f64, u32)> = None;
+        for o in &self.items {
+            let (opose, oshape) = &self.exact[o.exact as usize];
+            let d = parry3d::query::distance(&pose, shape, opose, oshape.as_ref()).unwrap_or(0.0)
+                as f64;
+            if best.is_none_or(|(b, _)| d < b) {
+                best = Some((d, o.object));
+            }
+        }
+        best.map(|(d, i)| (d, self.ids[i as usize].as_str()))
+    }
+
+    /// The id of object `index`.
+    pub(crate) fn id(&self, index: u32) -> &str {
+        &self.ids[index as usize]
+    }
+}
+
+/// The parry form of a validated shape (parry's cylinder is about y; see [`exact_pose`]).
+pub(crate) fn exact_shape(shape: &ShapeSpec) -> Option<SharedShape> {
+    Some(match shape {
+        ShapeSpec::Box { half_extents } => {
+            SharedShape::new(Cuboid::new(half_extents.cast::<f32>()))
+        }
+        ShapeSpec::Sphere { radius } => SharedShape::new(Ball::new(*radius as f32)),
+        ShapeSpec::Cylinder {
+            radius,
+            half_height,
+        } => SharedShape::new(Cylinder::new(*half_height as f32, *radius as f32)),
+        ShapeSpec::Capsule {
+            radius,
+            half_height,
+        } => SharedShape::new(Capsule::new_z(*half_height as f32, *radius as f32)),
+        ShapeSpec::TriMesh {
+            vertices,
+            triangles,
+        } => SharedShape::new(
+            TriMesh::new(
+                vertices.iter().map(|v| v.cast::<f32>()).collect(),
+                triangles.clone(),
+            )
+            .ok()?,
+        ),
+    })
+}
+
+/// The pose of a shape's parry form given the shape's pose (a cylinder turns z onto parry's y).
+pub(crate) fn exact_pose(shape: &ShapeSpec, pose: &Isometry3<f64>) -> Isometry3<f64> {
+    if matches!(shape, ShapeSpec::Cylinder { .. }) {
+        pose * Isometry3::rotation(Vector3::x() * std::f64::consts::FRAC_PI_2)
+    } else {
+        *pose
+    }
+}
+
+/// Squared distance from a point to an axis-aligned box.
+#[inline(always)]
+pub(crate) fn box_dist2(c: [f32; 3], lo: [f32; 3], hi: [f32; 3]) -> f32 {
+    let mut d2 = 0.0;
+    for k in 0..3 {
+        let d = (lo[k] - c[k]).max(0.0).max(c[k] - hi[k]);
+        d2 += d * d;
+    }
+    d2
+}
+
+#[inline(always)]
+fn boxes_overlap(alo: [f32; 3], ahi: [f32; 3], blo: [f32; 3], bhi: [f32; 3]) -> bool {
+    (0..3).all(|k| alo[k] <= bhi[k] && blo[k] <= ahi[k])
+}

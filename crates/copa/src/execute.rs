@@ -1,0 +1,437 @@
+//! From target poses to one checked joint trajectory: a collision world built from the view
+//! (the table plane as a slab, everything above it as voxels), IK for each pose (the collision-free
+//! solution nearest the previous configuration), RRT-Connect between consecutive configurations
+//! (with the grasped object attached to the hand after the grasp), shortcutting, time
+//! parameterisation, and the planner's final check of every segment at 1/64 rad.
+//!
+//! The grasped object stays in the world until the hand closes on it (the hand and fingers may
+//! touch it); from then on it is a box attached to the hand, fitted to its points in the hand
+//! frame, and its voxels leave the world. The motion to P1 keeps the held object clear of
+//! everything; the follow-up actions after P1 (strike down, push, pour) are contact motions, so
+//! there the held object may touch the scene voxels (never the table, never the arm).
+
+use std::time::Instant;
+
+use copa_constraints::Gripper;
+use copa_plan::{
+    AttachedObject, Checker, Plan as SegmentPlan, PlanStatus, PlannerSettings, RobotCollision,
+    ShapeSpec, Trajectory, World,
+};
+use copa_robot::{Chain, IkMode, IkSettings, IkSolver};
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use crate::error::{PipelineError, Stage};
+use crate::run::Run;
+use crate::view::View;
+
+/// Settings of the execution planning.
+#[derive(Debug, Clone)]
+pub struct ExecutionSettings {
+    /// The planner (seed, range, budgets, trajectory rate and scaling).
+    pub planner: PlannerSettings,
+    /// Inverse kinematics (tolerances, tries, time budget).
+    pub ik: IkSettings,
+    /// Side of the voxels the view's points become, metres.
+    pub voxel_size: f64,
+    /// Points less than this above the table plane are the table's, metres.
+    pub table_margin: f64,
+    /// Pixels the grasped object's mask is dilated by before its points are taken out.
+    pub object_dilation: usize,
+    /// The link the hand frame (TCP) belongs to.
+    pub tcp_link: String,
+    /// The configuration the arm starts from when the capture has no joint state.
+    pub start: Vec<f64>,
+}
+
+impl Default for ExecutionSettings {
+    fn default() -> Self {
+        ExecutionSettings {
+            planner: PlannerSettings::default(),
+            ik: IkSettings {
+                mode: IkMode::NearestToSeed,
+                max_tries: 200,
+                ..IkSettings::default()
+            },
+            voxel_size: 0.01,
+            table_margin: 0.01,
+            object_dilation: 5,
+            tcp_link: "panda_hand_tcp".into(),
+            // The SRDF's "ready" state.
+            start: vec![0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785],
+        }
+    }
+}
+
+/// One planned motion between two named configurations.
+#[derive(Debug, Clone)]
+pub struct Motion {
+    /// The pose the motion ends at (`pre-grasp`, `grasp`, `P1`, ...).
+    pub to: String,
+    /// Whether the grasped object rides in the hand.
+    pub holding: bool,
+    /// The planner's output (report, simplified path, trajectory).
+    pub plan: SegmentPlan,
+}
+
+/// The execution plan: a configuration per pose and the motions joining them.
+#[derive(Debug, Clone)]
+pub struct Execution {
+    /// Joint names of the planned chain.
+    pub joint_names: Vec<String>,
+    /// The start configuration.
+    pub start: Vec<f64>,
+    /// `(pose name, configuration, gripper after it)` in order.
+    pub configurations: Vec<(String, Vec<f64>, Gripper)>,
+    /// The motions, one per pose.
+    pub motions: Vec<Motion>,
+    /// All motions joined into one trajectory (times continue from one motion to the next).
+    pub trajectory: Trajectory,
+    /// The hand (TCP) position at each trajectory sample, for drawing.
+    pub hand_path: Vec<Point3<f64>>,
+    /// IK time in total.
+    pub ik_seconds: f64,
+    /// Planning time in total (search, shortcutting, timing, final check).
+    pub plan_seconds: f64,
+}
+
+fn component(stage: Stage, e: impl std::fmt::Display) -> PipelineError {
+    PipelineError::component(stage, e)
+}
+
+/// The collision world of a view: the table slab, the voxels above it (`scene`) and, when
+/// `with_object`, the grasped object's voxels as their own object (`object`; its mask dilated).
+/// Returns the world and the grasped object's points.
+fn world_of(
+    view: &View,
+    others: &[View],
+    run: &Run,
+    settings: &ExecutionSettings,
+    with_object: bool,
+) -> Result<(World, Vec<Point3<f64>>), PipelineError> {
+    let up = run.grasp.up();
+    let table_point = match &run.grasp.table {
+        Some(t) => {
+            let c = run.grasp.grasp.centre();
+            c - t.plane.normal.into_inner() * t.plane.signed_distance(&c)
+        }
+        None => Point3::origin(),
+    };
+    let height = |p: &Point3<f64>| (p - table_point).dot(&up);
+    let object = run.grasp.object_mask.dilate(settings.object_dilation);
+    let w = view.cloud.width();
+    let mut scene = Vec::new();
+    let mut near_object = Vec::new();
+    let mut held = Vec::new();
+    for (i, p) in view.cloud.points().iter().enumerate() {
+        if !copa_geom::cloud::is_finite(p) || height(p) < settings.table_margin {
+            continue;
+        }
+        if object.get(i % w, i / w) {
+            if run.grasp.object_mask.get(i % w, i / w) {
+                held.push(*p);
+            }
+            near_object.push(*p);
+            continue;
+        }
+        scene.push(*p);
+    }
+    // Other cameras add what the first one cannot see; their points near the grasped object
+    // (within a voxel of its points) are the object's.
+    let cell = |p: &Point3<f64>| {
+        [
+            (p.x / settings.voxel_size).floor() as i64,
+            (p.y / settings.voxel_size).floor() as i64,
+            (p.z / settings.voxel_size).floor() as i64,
+        ]
+    };
+    let mut held_cells = std::collections::HashSet::new();
+    for p in &held {
+        let [x, y, z] = cell(p);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    held_cells.insert([x + dx, y + dy, z + dz]);
+                }
+            }
+        }
+    }
+    for other in others {
+        for p in other.cloud.points() {
+            if !copa_geom::cloud::is_finite(p) || height(p) < settings.table_margin {
+                continue;
+            }
+            if held_cells.contains(&cell(p)) {
+                near_object.push(*p);
+            } else {
+                scene.push(*p);
+            }
+        }
+    }
+    let mut world = World::new();
+    // The table: a 5 cm slab whose top lies 5 mm under the fitted plane, under the whole view.
+    let centre = table_point - up * 0.03;
+    let rotation = nalgebra::UnitQuaternion::rotation_between(&Vector3::z(), &up)
+        .unwrap_or_else(nalgebra::UnitQuaternion::identity);
+    world
+        .add_box(
+            "table",
+            &Isometry3::from_parts(centre.coords.into(), rotation),
+            Vector3::new(1.5, 1.5, 0.025),
+        )
+        .map_err(|e| component(Stage::Planning, e))?;
+    world
+        .add_point_cloud("scene", &scene, settings.voxel_size)
+        .map_err(|e| component(Stage::Planning, e))?;
+    if with_object {
+        world
+            .add_point_cloud("object", &near_object, settings.voxel_size)
+            .map_err(|e| component(Stage::Planning, e))?;
+    }
+    Ok((world, held))
+}
+
+/// The grasped object as a box in the hand frame around its points.
+fn attached_box(
+    held: &[Point3<f64>],
+    world_from_hand: &Isometry3<f64>,
+    link_from_tcp: &Isometry3<f64>,
+) -> Option<AttachedObject> {
+    let hand_from_world = world_from_hand.inverse();
+    let local: Vec<Point3<f64>> = held.iter().map(|p| hand_from_world * p).collect();
+    let first = local.first()?;
+    let (mut lo, mut hi) = (first.coords, first.coords);
+    for p in &local {
+        lo = lo.inf(&p.coords);
+        hi = hi.sup(&p.coords);
+    }
+    let half = (hi - lo) / 2.0 + Vector3::repeat(0.005);
+    let centre = (hi + lo) / 2.0;
+    Some(AttachedObject {
+        id: "grasped".into(),
+        link: "panda_hand".into(),
+        shapes: vec![(
+            link_from_tcp * Isometry3::translation(centre.x, centre.y, centre.z),
+            ShapeSpec::Box { half_extents: half },
+        )],
+        touch_links: vec![
+            "panda_hand".into(),
+            "panda_leftfinger".into(),
+            "panda_rightfinger".into(),
+        ],
+    })
+}
+
+/// Plans the arm's motion through every pose of `run` (see the [module docs](self)).
+///
+/// `view` is the camera the grasp was chosen in; `others` are further cameras of the same moment,
+/// whose points join the collision world. `start` is the arm's current configuration (the
+/// capture's joint state); `None` uses [`ExecutionSettings::start`].
+///
+/// # Errors
+/// [`PipelineError::Unreachable`] naming the pose and the IK error, [`PipelineError::NoPath`]
+/// with the planner's statistics, [`PipelineError::Component`] for a broken robot model or
+/// settings.
+pub fn plan_execution(
+    view: &View,
+    others: &[View],
+    run: &Run,
+    robot: &RobotCollision,
+    start: Option<&[f64]>,
+    settings: &ExecutionSettings,
+) -> Result<Execution, PipelineError> {
+    let chain = robot.chain().clone();
+    let tcp_chain = Chain::new(robot.robot(), chain.base(), &settings.tcp_link)
+        .map_err(|e| component(Stage::Ik, e))?;
+    let link_from_tcp = {
+        let q = chain.mid_limits();
+        let hand = chain.fk_isometry(&q).map_err(|e| component(Stage::Ik, e))?;
+        let tcp = tcp_chain
+            .fk_isometry(&q)
+            .map_err(|e| component(Stage::Ik, e))?;
+        hand.inverse() * tcp
+    };
+    let mut ik =
+        IkSolver::new(tcp_chain, settings.ik.clone()).map_err(|e| component(Stage::Ik, e))?;
+
+    let (world_before, held) = world_of(view, others, run, settings, true)?;
+    let (world_after, _) = world_of(view, others, run, settings, false)?;
+    let mut before = Checker::new(world_before, robot.clone());
+    for link in ["panda_hand", "panda_leftfinger", "panda_rightfinger"] {
+        before.allow(link, "object");
+    }
+    before.allow("panda_link0", "table");
+    let mut after = Checker::new(world_after, robot.clone());
+    after.allow("panda_link0", "table");
+    if let Some(obj) = attached_box(&held, &run.grasp.grasp.world_from_hand, &link_from_tcp) {
+        after
+            .attach(&obj)
+            .map_err(|e| component(Stage::Planning, e))?;
+    }
+    let mut contact = after.clone();
+    contact.allow("grasped", "scene");
+    // Before the grasp the hand and fingers may touch the grasped object's voxels (they close
+    // around it); every other link keeps clear of them, and everything keeps clear of the rest.
+
+    let start: Vec<f64> = start.map_or_else(|| settings.start.clone(), <[f64]>::to_vec);
+    let poses = run.poses();
+    let grasp_index = poses
+        .iter()
+        .position(|(name, _, _)| name == "grasp")
+        .unwrap_or(1);
+    let p1_index = poses
+        .iter()
+        .position(|(name, _, _)| name == "P1")
+        .unwrap_or(poses.len());
+    let checker_for = |k: usize| {
+        if k <= grasp_index {
+            &before
+        } else if k <= p1_index {
+            &after
+        } else {
+            &contact
+        }
+    };
+
+    let t_ik = Instant::now();
+    let mut configurations = Vec::with_capacity(poses.len());
+    let mut seed = start.clone();
+    for (k, (name, pose, gripper)) in poses.iter().enumerate() {
+        let checker = checker_for(k);
+        let target = nalgebra::IsometryMatrix3::from_parts(
+            pose.translation,
+            pose.rotation.to_rotation_matrix(),
+        );
+        let report = ik
+            .solve(&target, &seed)
+            .map_err(|e| component(Stage::Ik, e))?;
+        let mut candidates: Vec<Vec<f64>> = report.solutions.clone();
+        if report.converged() && !candidates.contains(&report.q) {
+            candidates.push(report.q.clone());
+        }
+        candidates.sort_by(|a, b| {
+            copa_plan::distance(a, &seed).total_cmp(&copa_plan::distance(b, &seed))
+        });
+        let Some(q) = candidates.into_iter().find(|q| checker.is_valid(q)) else {
+            let detail = if report.converged() {
+                format!(
+                    "{} solutions found, every one in collision ({})",
+                    report.solutions.len().max(1),
+                    describe_validity(checker, &report.q)
+                )
+            } else {
+                format!(
+                    "no solution within tolerance after {} tries: {:.1} mm and {:.2} deg left",
+                    report.tries,
+                    report.position_error * 1e3,
+                    report.rotation_error.to_degrees()
+                )
+            };
+            return Err(PipelineError::Unreachable {
+                pose: name.clone(),
+                detail,
+            });
+        };
+        seed.clone_from(&q);
+        configurations.push((name.clone(), q, *gripper));
+    }
+    let ik_seconds = t_ik.elapsed().as_secs_f64();
+
+    let t_plan = Instant::now();
+    let mut motions = Vec::with_capacity(configurations.len());
+    let mut from = start.clone();
+    for (k, (name, q, _)) in configurations.iter().enumerate() {
+        // The motion into the grasp still has the object in the world; the lift carries it.
+        let holding = k > grasp_index;
+        let checker = checker_for(k);
+        let mut planner = settings.planner.clone();
+        planner.seed = settings.planner.seed.wrapping_add(k as u64);
+        let plan =
+            copa_plan::plan(checker, &from, std::slice::from_ref(q), &planner).map_err(|e| {
+                PipelineError::NoPath {
+                    pose: name.clone(),
+                    detail: e.to_string(),
+                }
+            })?;
+        if plan.trajectory.is_none() {
+            return Err(PipelineError::NoPath {
+                pose: name.clone(),
+                detail: describe_status(&plan),
+            });
+        }
+        from.clone_from(q);
+        motions.push(Motion {
+            to: name.clone(),
+            holding,
+            plan,
+        });
+    }
+    let plan_seconds = t_plan.elapsed().as_secs_f64();
+
+    let trajectory = join(&motions, chain.joint_names());
+    let hand_path = trajectory
+        .positions
+        .iter()
+        .filter_map(|q| chain.fk_isometry(q).ok())
+        .map(|t| Point3::from((t * link_from_tcp).translation.vector))
+        .collect();
+    Ok(Execution {
+        joint_names: chain.joint_names().to_vec(),
+        start,
+        configurations,
+        motions,
+        trajectory,
+        hand_path,
+        ik_seconds,
+        plan_seconds,
+    })
+}
+
+fn describe_validity(checker: &Checker, q: &[f64]) -> String {
+    match checker.check(q) {
+        copa_plan::Validity::Valid => "free".into(),
+        other => format!("{other:?}"),
+    }
+}
+
+fn describe_status(plan: &SegmentPlan) -> String {
+    let r = &plan.report;
+    let what = match &r.status {
+        PlanStatus::Solved => "solved".to_owned(),
+        other => format!("{other:?}"),
+    };
+    format!(
+        "{what}; {} iterations, {} nodes, {:.1} ms",
+        r.iterations,
+        r.nodes,
+        r.elapsed.as_secs_f64() * 1e3
+    )
+}
+
+/// Joins the motions' trajectories end to end.
+fn join(motions: &[Motion], joint_names: &[String]) -> Trajectory {
+    let mut out = Trajectory {
+        joint_names: joint_names.to_vec(),
+        times: Vec::new(),
+        positions: Vec::new(),
+        velocities: Vec::new(),
+        accelerations: Vec::new(),
+    };
+    let mut offset = 0.0;
+    for m in motions {
+        let Some(t) = &m.plan.trajectory else {
+            continue;
+        };
+        // Each motion starts where the previous ended: skip its first sample after the first.
+        let skip = usize::from(!out.times.is_empty());
+        for i in skip..t.times.len() {
+            out.times.push(offset + t.times[i]);
+            out.positions.push(t.positions[i].clone());
+            out.velocities
+                .push(t.velocities.get(i).cloned().unwrap_or_default());
+            out.accelerations
+                .push(t.accelerations.get(i).cloned().unwrap_or_default());
+        }
+        offset = out.times.last().copied().unwrap_or(offset);
+    }
+    out
+}
