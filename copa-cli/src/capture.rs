@@ -40,6 +40,10 @@ pub struct TopicArgs {
     /// Largest colour/depth time difference, seconds.
     #[arg(long, default_value_t = 0.05)]
     tolerance: f64,
+    /// How far before the first or after the last sample of a moving TF transform its nearest
+    /// sample is still used, seconds (in between, samples are interpolated).
+    #[arg(long, default_value_t = 0.1)]
+    tf_tolerance: f64,
 }
 
 impl TopicArgs {
@@ -51,11 +55,13 @@ impl TopicArgs {
                 self.color.len()
             );
         }
-        if !(self.tolerance.is_finite() && self.tolerance >= 0.0) {
-            bail!(
-                "--tolerance must be a non-negative number of seconds, got {}",
-                self.tolerance
-            );
+        for (flag, value) in [
+            ("--tolerance", self.tolerance),
+            ("--tf-tolerance", self.tf_tolerance),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                bail!("{flag} must be a non-negative number of seconds, got {value}");
+            }
         }
         Ok(ObservationOptions {
             cameras: self
@@ -70,6 +76,7 @@ impl TopicArgs {
                 .collect(),
             world_frame: self.world_frame.clone(),
             tolerance_s: self.tolerance,
+            tf_tolerance_s: self.tf_tolerance,
             ..ObservationOptions::default()
         })
     }
@@ -184,15 +191,7 @@ fn info_mcap(args: &InfoArgs, out: &mut impl Write) -> Result<()> {
         )?;
     }
     let options = args.topics.options().map_err(bad)?;
-    let cameras = if options.cameras.is_empty() {
-        capture.cameras()
-    } else {
-        options
-            .cameras
-            .iter()
-            .map(|c| capture.complete_camera(c))
-            .collect()
-    };
+    let cameras = capture.cameras_for(&options);
     writeln!(out, "cameras:")?;
     if cameras.is_empty() {
         writeln!(out, "  none")?;
@@ -264,6 +263,17 @@ fn info_folder(path: &Path, out: &mut impl Write) -> Result<()> {
         "camera: {}x{} fx {:.2} fy {:.2} cx {:.2} cy {:.2}, at ({:.3}, {:.3}, {:.3}) in the world",
         c.width, c.height, c.fx, c.fy, c.cx, c.cy, t.x, t.y, t.z
     )?;
+    let moving = folder
+        .frames()
+        .iter()
+        .any(|f| folder.frame_pose(f) != folder.world_from_camera());
+    if moving {
+        writeln!(out, "the camera moves; per frame:")?;
+        for f in folder.frames() {
+            let t = folder.frame_pose(f).translation.vector;
+            writeln!(out, "  {f}: at ({:.3}, {:.3}, {:.3})", t.x, t.y, t.z)?;
+        }
+    }
     Ok(())
 }
 

@@ -14,6 +14,7 @@ mod parts;
 mod perceive;
 mod plan;
 mod robot;
+mod run;
 mod solve;
 mod vlm;
 
@@ -30,6 +31,9 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run CoPa end to end: grasp, post-grasp poses and a checked joint trajectory for an
+    /// instruction on a capture, with every intermediate result written out.
+    Run(run::RunArgs),
     /// Model task-relevant parts of a capture as vectors or surfaces (CoPa part modelling), and
     /// estimate the table plane.
     ModelParts(parts::ModelPartsArgs),
@@ -70,6 +74,7 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Run(args) => run::run(&args),
         Command::ModelParts(args) => parts::run(&args),
         Command::Perceive(args) => perceive::run(&args),
         Command::Solve(args) => solve::run(&args),

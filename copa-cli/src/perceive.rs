@@ -1,4 +1,5 @@
-//! `copa perceive`: object- and part-level Set-of-Mark images and grasp candidates for a capture frame.
+//! `copa perceive`: object- and part-level Set-of-Mark images and grasp candidates for a capture frame
+//! (a capture folder or an MCAP recording), with the robot's arm masked out when its model is given.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -6,7 +7,10 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::Args;
 use copa_capture::folder::CaptureFolder;
+use copa_capture::observation::FrameSelect;
+use copa_capture::{Observation, ObservationOptions};
 use copa_geom::mask::Mask;
+use copa_perception::arm::{ArmModel, drop_arm_segments};
 use copa_perception::grasp::{
     AntipodalSampler, AntipodalSettings, Grasp, GraspInput, GraspProposer,
 };
@@ -18,13 +22,38 @@ use nalgebra::{Point3, Vector3};
 use serde::Serialize;
 
 use crate::exit::bad;
-use crate::parts::CaptureArgs;
 
 /// Flags of `copa perceive`.
 #[derive(Debug, Args)]
 pub struct PerceiveArgs {
-    #[command(flatten)]
-    capture: CaptureArgs,
+    /// The capture: a folder (camera.json, color_N.png, depth_N.npy|png) or an MCAP recording.
+    #[arg(long, value_name = "PATH")]
+    capture: PathBuf,
+    /// Which frame: a capture folder's frame name, or an index from 0 (an MCAP file's colour
+    /// frames in time order); the first by default.
+    #[arg(long, value_name = "FRAME")]
+    frame: Option<String>,
+    /// Which camera of a recording with several (its name, as `copa capture info` lists it); the
+    /// first by default.
+    #[arg(long, value_name = "NAME")]
+    camera: Option<String>,
+    /// The robot's URDF: its arm is masked out of the view (with --spheres) at the capture's
+    /// joint state or at --joints, and segments that are mostly arm are dropped.
+    #[arg(long, value_name = "URDF", requires = "spheres")]
+    robot: Option<PathBuf>,
+    /// The robot's collision spheres (`copa robot fit-collision` output).
+    #[arg(long, value_name = "JSON", requires = "robot")]
+    spheres: Option<PathBuf>,
+    /// Joint positions for the arm mask, one per active joint of the URDF in file order
+    /// (radians or metres), e.g. `--joints=0,-0.785,0,-2.356,0,1.571,0.785,0.04`; overrides the
+    /// capture's joint state.
+    #[arg(
+        long,
+        value_name = "Q",
+        value_delimiter = ',',
+        allow_hyphen_values = true
+    )]
+    joints: Vec<f64>,
     /// Output folder for the images and JSON (created if missing).
     #[arg(long, value_name = "DIR", default_value = "perceive-out")]
     out: PathBuf,
@@ -74,17 +103,105 @@ fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
-pub fn run(args: &PerceiveArgs) -> Result<()> {
-    let capture = CaptureFolder::open(&args.capture.capture).map_err(bad)?;
-    let frame_name = match &args.capture.frame {
-        Some(f) => f.clone(),
-        None => capture
-            .frames()
-            .first()
-            .cloned()
-            .ok_or_else(|| bad(anyhow::anyhow!("the capture lists no frames")))?,
+/// Which frame `--frame` names: a folder frame's name, else an index.
+fn frame_select(args: &PerceiveArgs) -> Result<FrameSelect> {
+    let Some(f) = &args.frame else {
+        return Ok(FrameSelect::First);
     };
-    let frame = capture.load(&frame_name).map_err(bad)?;
+    if args.capture.is_dir() {
+        let folder = CaptureFolder::open(&args.capture).map_err(bad)?;
+        if let Some(i) = folder.frames().iter().position(|n| n == f) {
+            return Ok(FrameSelect::Index(i));
+        }
+    }
+    f.parse().map(FrameSelect::Index).map_err(|_| {
+        bad(anyhow::anyhow!(
+            "--frame {f:?}: not a frame of {} nor an index from 0",
+            args.capture.display()
+        ))
+    })
+}
+
+/// The arm's pixels in the chosen camera, when a robot model was given.
+fn arm_mask(
+    args: &PerceiveArgs,
+    observation: &Observation,
+    frame: &copa_capture::folder::CameraFrame,
+) -> Result<Option<Mask>> {
+    let (Some(urdf), Some(spheres)) = (&args.robot, &args.spheres) else {
+        return Ok(None);
+    };
+    let arm = ArmModel::from_files(urdf, spheres).map_err(bad)?;
+    let values = if !args.joints.is_empty() {
+        println!("arm: {} at --joints", arm.robot().name());
+        args.joints.clone()
+    } else if let Some(state) = &observation.joint_state {
+        let matched = arm
+            .joint_values(&state.name, &state.position)
+            .map_err(bad)?;
+        if matched.missing.is_empty() {
+            println!("arm: {} at the capture's joint state", arm.robot().name());
+        } else {
+            println!(
+                "arm: {} at the capture's joint state; not in it (so at 0 within limits): {}",
+                arm.robot().name(),
+                matched.missing.join(", ")
+            );
+        }
+        matched.values
+    } else {
+        return Err(bad(anyhow::anyhow!(
+            "{}: the capture holds no joint state for the arm mask; pass --joints",
+            args.capture.display()
+        )));
+    };
+    let mask = arm
+        .mask(
+            &values,
+            &frame.camera,
+            &frame.world_from_camera,
+            Some(&frame.depth),
+            0.02,
+        )
+        .map_err(bad)?;
+    Ok(Some(mask))
+}
+
+pub fn run(args: &PerceiveArgs) -> Result<()> {
+    let options = ObservationOptions {
+        frame: frame_select(args)?,
+        ..ObservationOptions::default()
+    };
+    let observation = copa_capture::open(&args.capture, &options).map_err(bad)?;
+    let camera = match &args.camera {
+        Some(name) => observation
+            .cameras
+            .iter()
+            .find(|c| c.topics.name == *name)
+            .ok_or_else(|| {
+                bad(anyhow::anyhow!(
+                    "{}: no camera {name:?}; it has {}",
+                    args.capture.display(),
+                    observation
+                        .cameras
+                        .iter()
+                        .map(|c| c.topics.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ))
+            })?,
+        None => observation.cameras.first().ok_or_else(|| {
+            bad(anyhow::anyhow!(
+                "{}: the capture has no camera",
+                args.capture.display()
+            ))
+        })?,
+    };
+    let frame = &camera.frame;
+    let frame_name = match &args.frame {
+        Some(f) => f.clone(),
+        None => frame.name.clone(),
+    };
     let cloud = frame.cloud().map_err(bad)?;
     let rgb = copa_perception::to_rgb_image(&frame.rgb).ok_or_else(|| {
         bad(anyhow::anyhow!(
@@ -111,8 +228,18 @@ pub fn run(args: &PerceiveArgs) -> Result<()> {
         ..ObjectSettings::default()
     })
     .map_err(bad)?;
-    let scene = segmenter.segment_scene(&input).map_err(bad)?;
+    let mut scene = segmenter.segment_scene(&input).map_err(bad)?;
     let segment_ms = ms(t);
+    if let Some(arm) = arm_mask(args, &observation, frame)? {
+        let before = scene.objects.len();
+        scene.objects = drop_arm_segments(std::mem::take(&mut scene.objects), &arm, 0.5);
+        println!(
+            "arm: {} pixels in view, {} of {before} segments dropped as mostly arm",
+            arm.count(),
+            before - scene.objects.len()
+        );
+        write_png(&arm_overlay(&rgb, &arm), &args.out.join("arm.png"))?;
+    }
 
     let t = Instant::now();
     let marks = number_segments(&scene.objects);
@@ -253,6 +380,20 @@ mod erased {
             Ok(serde_json::to_string_pretty(self)? + "\n")
         }
     }
+}
+
+/// The colour image with the arm's pixels tinted magenta.
+fn arm_overlay(rgb: &image::RgbImage, arm: &Mask) -> image::RgbImage {
+    let mut img = rgb.clone();
+    for (u, v) in arm.pixels() {
+        let p = img.get_pixel_mut(u as u32, v as u32);
+        p.0 = [
+            ((u16::from(p.0[0]) + 255) / 2) as u8,
+            p.0[1] / 2,
+            ((u16::from(p.0[2]) + 255) / 2) as u8,
+        ];
+    }
+    img
 }
 
 /// Each grasp as its two finger positions joined by a line, with the approach point as a dot.

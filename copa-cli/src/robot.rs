@@ -118,12 +118,14 @@ fn fit(a: &FitArgs) -> Result<()> {
     for l in &spheres.links {
         writeln!(
             out,
-            "{:24} {:3} spheres  worst excess {:.4} m   coarse {:2} spheres  excess {:.4} m  ({} mesh vertices covered)",
+            "{:24} {:4} spheres  excess {:.4} m (bound {:.4})   coarse {:2} spheres  excess {:.4} m (bound {:.4})  ({} mesh vertices covered)",
             l.link,
             l.spheres.len(),
             l.worst_excess,
+            l.excess_bound,
             l.coarse.len(),
             l.coarse_excess,
+            l.coarse_excess_bound,
             l.mesh_vertices
         )?;
     }
@@ -132,12 +134,13 @@ fn fit(a: &FitArgs) -> Result<()> {
         .iter()
         .map(|l| l.worst_excess)
         .fold(0.0, f64::max);
+    let coarse: usize = spheres.links.iter().map(|l| l.coarse.len()).sum();
     writeln!(
         out,
-        "total {} spheres on {} links, worst excess {:.4} m; wrote {}",
+        "total {} fine spheres (worst excess {:.4} m) and {coarse} coarse on {} links; wrote {}",
         spheres.sphere_count(),
-        spheres.links.len(),
         worst,
+        spheres.links.len(),
         a.out.display()
     )?;
     Ok(())

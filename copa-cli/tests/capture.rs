@@ -104,4 +104,86 @@ fn bad_captures_exit_with_code_2_and_say_why() {
         "{}",
         text(&out.stderr)
     );
+    let out = copa(&[
+        "capture",
+        "info",
+        "fixtures/captures/ros2_two_cameras_python.mcap",
+        "--tf-tolerance=-1",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("--tf-tolerance must be a non-negative number of seconds"),
+        "{}",
+        text(&out.stderr)
+    );
+}
+
+#[test]
+fn a_moving_camera_survives_convert_both_ways() {
+    use copa_capture::mcap_out::{Ros2CaptureWriter, Ros2WriteOptions};
+    use nalgebra::{Isometry3, Vector3};
+    let tmp = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("capture-cli-moving");
+    std::fs::remove_dir_all(&tmp).ok();
+    std::fs::create_dir_all(&tmp).expect("tmp");
+    let folder =
+        copa_capture::folder::CaptureFolder::open(&root().join("fixtures/captures/tabletop"))
+            .expect("fixture");
+    let mut frame = folder.load(&folder.frames()[0]).expect("frame");
+    let input = tmp.join("moving.mcap");
+    let mut w = Ros2CaptureWriter::create(&input, Ros2WriteOptions::default()).expect("create");
+    for i in 0..2u64 {
+        frame.world_from_camera = Isometry3::new(
+            Vector3::new(0.2, 0.1 * i as f64, 0.9),
+            Vector3::new(3.1, 0.0, 0.0),
+        );
+        w.write_frame("camera", 1_000_000_000 + i * 100_000_000, &frame)
+            .expect("write");
+    }
+    w.finish().expect("finish");
+    let out_dir = tmp.join("folder");
+    let out = copa(&[
+        "capture",
+        "convert",
+        input.to_str().expect("utf-8"),
+        out_dir.to_str().expect("utf-8"),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let info = copa(&["capture", "info", out_dir.to_str().expect("utf-8")]);
+    let stdout = text(&info.stdout);
+    for want in [
+        "the camera moves; per frame:",
+        "0: at (0.200, 0.000, 0.900)",
+        "1: at (0.200, 0.100, 0.900)",
+    ] {
+        assert!(stdout.contains(want), "missing {want:?} in\n{stdout}");
+    }
+    let back = tmp.join("back.mcap");
+    let out = copa(&[
+        "capture",
+        "convert",
+        out_dir.to_str().expect("utf-8"),
+        back.to_str().expect("utf-8"),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let capture = copa_capture::McapCapture::read(&back).expect("reads");
+    let poses: Vec<f64> = (0..2)
+        .map(|i| {
+            capture
+                .observation(&copa_capture::ObservationOptions {
+                    frame: copa_capture::observation::FrameSelect::Index(i),
+                    ..Default::default()
+                })
+                .expect("observation")
+                .cameras[0]
+                .frame
+                .world_from_camera
+                .translation
+                .vector
+                .y
+        })
+        .collect();
+    assert!(
+        (poses[0] - 0.0).abs() < 1e-12 && (poses[1] - 0.1).abs() < 1e-12,
+        "{poses:?}"
+    );
 }

@@ -74,3 +74,108 @@ fn perceive_on_a_missing_capture_is_bad_input() {
     assert_eq!(result.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&result.stderr).contains("no-such-capture-folder"));
 }
+
+fn perceive(args: &[&std::ffi::OsStr], out: &std::path::Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_copa"))
+        .arg("perceive")
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .expect("run copa")
+}
+
+#[test]
+fn perceive_reads_an_mcap_recording_like_its_folder() {
+    let tmp = std::env::temp_dir().join(format!("copa-perceive-mcap-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).expect("temp dir");
+    let folder = root().join("fixtures/captures/tabletop");
+    let mcap = tmp.join("tabletop.mcap");
+    let convert = Command::new(env!("CARGO_BIN_EXE_copa"))
+        .args(["capture", "convert"])
+        .arg(&folder)
+        .arg(&mcap)
+        .output()
+        .expect("run copa");
+    assert!(
+        convert.status.success(),
+        "{}",
+        String::from_utf8_lossy(&convert.stderr)
+    );
+    let marks = |capture: &std::path::Path, out: &str| -> serde_json::Value {
+        let out = tmp.join(out);
+        let r = perceive(&["--capture".as_ref(), capture.as_os_str()], &out);
+        assert!(
+            r.status.success(),
+            "{}\n{}",
+            String::from_utf8_lossy(&r.stdout),
+            String::from_utf8_lossy(&r.stderr)
+        );
+        serde_json::from_slice(&std::fs::read(out.join("marks.json")).expect("marks.json"))
+            .expect("json")
+    };
+    let from_folder = marks(&folder, "folder");
+    let from_mcap = marks(&mcap, "mcap");
+    assert!(from_folder.as_array().is_some_and(|m| m.len() >= 3));
+    // The same pixels in, the same marks out.
+    assert_eq!(from_folder, from_mcap);
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn perceive_masks_the_arm_at_the_recorded_joint_state() {
+    let out = std::env::temp_dir().join(format!("copa-perceive-arm-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let panda = root().join("fixtures/robots/panda");
+    let urdf = panda.join("panda.urdf");
+    let spheres = panda.join("collision_spheres.json");
+    // A ROS 2 recording (written by the Python mcap tools) with a Panda joint state.
+    let mcap = root().join("fixtures/captures/ros2_two_cameras_python.mcap");
+    let r = perceive(
+        &[
+            "--capture".as_ref(),
+            mcap.as_os_str(),
+            "--robot".as_ref(),
+            urdf.as_os_str(),
+            "--spheres".as_ref(),
+            spheres.as_os_str(),
+        ],
+        &out,
+    );
+    let stdout = String::from_utf8_lossy(&r.stdout);
+    assert!(
+        r.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    assert!(
+        stdout.contains("arm: panda at the capture's joint state")
+            && stdout.contains("panda_finger_joint1"),
+        "{stdout}"
+    );
+    assert!(out.join("arm.png").is_file());
+    // A capture folder has no joint state: --joints is needed, and a wrong count is bad input.
+    let folder = root().join("fixtures/captures/tabletop");
+    let base = [
+        "--capture".as_ref(),
+        folder.as_os_str(),
+        "--robot".as_ref(),
+        urdf.as_os_str(),
+        "--spheres".as_ref(),
+        spheres.as_os_str(),
+    ];
+    let r = perceive(&base, &out);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("--joints"));
+    let mut with_joints = base.to_vec();
+    with_joints.push("--joints=0,-0.785,0,-2.356,0,1.571,0.785,0.04".as_ref());
+    let r = perceive(&with_joints, &out);
+    let stdout = String::from_utf8_lossy(&r.stdout);
+    assert!(r.status.success(), "{stdout}");
+    assert!(stdout.contains("arm: panda at --joints"), "{stdout}");
+    let mut short = base.to_vec();
+    short.push("--joints=0,1".as_ref());
+    assert_eq!(perceive(&short, &out).status.code(), Some(2));
+    let _ = std::fs::remove_dir_all(&out);
+}

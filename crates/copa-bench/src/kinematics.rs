@@ -10,9 +10,11 @@
 //!   configuration; the time of a near-free binding call with the same argument and return types
 //!   is subtracted to estimate its C++ cost (see the peer script's docs and the printed raw times).
 //! - IK on `--ik N` (default 10,000) reachable poses (FK of seeded uniform configurations), seeded
-//!   at mid-limits, 1e-5 m and 1e-5 rad, 5 ms budget each (the TRAC-IK protocol); success rate,
-//!   median and 95th percentile time per call. No peer is run for IK (TRAC-IK's published 99.7% at
-//!   0.38 ms mean on the Panda is the reference point).
+//!   at mid-limits, 1e-5 m and 1e-5 rad, 5 ms budget each (the TRAC-IK protocol, the budget on the
+//!   thread's CPU time); success rate, median and 95th percentile time per call, and a study of
+//!   which poses need restarts (tries against the nearest joint limit and the manipulability).
+//!   `--ik-iterations N`, `--ik-stall N` and `--ik-damping X` vary the solver's settings. No peer
+//!   is run for IK (TRAC-IK's published 99.7% at 0.38 ms mean on the Panda is the reference point).
 
 use cpu_time::ThreadTime;
 use std::hint::black_box;
@@ -86,12 +88,15 @@ pub fn run(args: &[String]) -> Result<()> {
     let chain = Chain::new(&robot, "panda_link0", TCP)?;
     let configs = random_configs(&chain, n_configs.max(1), 1);
 
-    // Ours: FK and Jacobian.
-    let fk_ns = time_per_call(&configs, rounds, |q| {
+    // Ours: FK and Jacobian. A round of ours lasts a few milliseconds against the peer's hundreds,
+    // so ours takes five times the rounds: the median then spans a similar stretch of time and
+    // a burst of load from other processes does not decide it.
+    let our_rounds = rounds * 5;
+    let fk_ns = time_per_call(&configs, our_rounds, |q| {
         black_box(chain.fk(q).expect("7 values"));
     });
     let mut jac = Matrix6xX::zeros(chain.dof());
-    let jac_ns = time_per_call(&configs, rounds, |q| {
+    let jac_ns = time_per_call(&configs, our_rounds, |q| {
         black_box(chain.jacobian_into(q, &mut jac).expect("7 values"));
         black_box(&jac);
     });
@@ -177,20 +182,37 @@ pub fn run(args: &[String]) -> Result<()> {
     );
 
     // IK, TRAC-IK protocol.
-    let targets: Vec<_> = random_configs(&chain, n_ik.max(1), 2)
+    let truths = random_configs(&chain, n_ik.max(1), 2);
+    let targets: Vec<_> = truths
         .iter()
         .map(|q| chain.fk(q))
         .collect::<std::result::Result<_, _>>()?;
     let mid = chain.mid_limits();
-    let mut solver = IkSolver::new(chain.clone(), IkSettings::trac_ik_protocol())?;
+    // `--ik-iterations`, `--ik-stall` and `--ik-damping` vary the solver's settings for studies.
+    let protocol = IkSettings::trac_ik_protocol();
+    let settings = IkSettings {
+        max_iterations: flag(args, "--ik-iterations", protocol.max_iterations)?.max(1),
+        stall_iterations: flag(args, "--ik-stall", protocol.stall_iterations)?.max(1),
+        initial_damping: match args.iter().position(|a| a == "--ik-damping") {
+            Some(i) => args
+                .get(i + 1)
+                .and_then(|v| v.parse().ok())
+                .context("--ik-damping takes a number")?,
+            None => protocol.initial_damping,
+        },
+        ..protocol
+    };
+    let mut solver = IkSolver::new(chain.clone(), settings)?;
     let mut times_us = Vec::with_capacity(targets.len());
     let mut successes = 0usize;
     let mut restarts = 0usize;
+    let mut tries_of = Vec::with_capacity(targets.len());
     for t in &targets {
         let t0 = ThreadTime::now();
         let report = solver.solve(t, &mid)?;
         times_us.push(t0.elapsed().as_secs_f64() * 1e6);
         restarts += report.tries - 1;
+        tries_of.push((report.tries, report.converged()));
         if report.converged() {
             if !chain.within_limits(&report.q) {
                 bail!(
@@ -212,9 +234,64 @@ pub fn run(args: &[String]) -> Result<()> {
         restarts
     );
 
+    ik_study(&chain, &truths, &tries_of)?;
+
     // Written by hand to keep the field order of the benchmark's specification.
     println!(
         "{{\"bench\":\"kinematics\",\"fk_ns\":{fk_ns:.1},\"peer\":\"pinocchio\",\"peer_fk_ns\":{peer_fk_ns:.1},\"fk_ratio\":{fk_ratio:.3},\"jac_ns\":{jac_ns:.1},\"peer_jac_ns\":{peer_jac_ns:.1},\"ik_success\":{ik_success:.4},\"ik_median_us\":{ik_median_us:.2},\"ik_p95_us\":{ik_p95_us:.2}}}"
     );
+    Ok(())
+}
+
+/// Which poses need restarts: tries against how near the generating configuration is to a joint
+/// limit (smallest margin as a fraction of the joint's range) and how well-conditioned it is.
+fn ik_study(chain: &Chain, truths: &[Vec<f64>], tries_of: &[(usize, bool)]) -> Result<()> {
+    let margin = |q: &[f64]| {
+        q.iter()
+            .zip(chain.lower().iter().zip(chain.upper()))
+            .map(|(&x, (&lo, &hi))| ((x - lo).min(hi - x)) / (hi - lo))
+            .fold(f64::INFINITY, f64::min)
+    };
+    let buckets: [(&str, usize, usize); 4] = [
+        ("1 try", 1, 1),
+        ("2-5 tries", 2, 5),
+        ("6-50 tries", 6, 50),
+        (">50 tries", 51, usize::MAX),
+    ];
+    println!(
+        "IK study (tries per pose; margin = nearest limit as a fraction of the range; m = manipulability):"
+    );
+    for (name, lo, hi) in buckets {
+        let mut n = 0usize;
+        let (mut m_sum, mut w_sum, mut near) = (0.0, 0.0, 0usize);
+        for ((q, &(t, _)), _) in truths.iter().zip(tries_of).zip(0..) {
+            if t < lo || t > hi {
+                continue;
+            }
+            n += 1;
+            let mg = margin(q);
+            m_sum += mg;
+            near += usize::from(mg < 0.05);
+            w_sum += chain.manipulability(q)?;
+        }
+        if n > 0 {
+            println!(
+                "          {name:11} {n:5} poses  mean margin {:.3}  within 5% of a limit {:5.1}%  mean m {:.4}",
+                m_sum / n as f64,
+                100.0 * near as f64 / n as f64,
+                w_sum / n as f64
+            );
+        }
+    }
+    let failed: Vec<usize> = (0..tries_of.len()).filter(|&i| !tries_of[i].1).collect();
+    for &i in failed.iter().take(10) {
+        println!(
+            "          failed pose {i}: tries {} margin {:.4} m {:.4} q {:?}",
+            tries_of[i].0,
+            margin(&truths[i]),
+            chain.manipulability(&truths[i])?,
+            truths[i]
+        );
+    }
     Ok(())
 }

@@ -9,6 +9,7 @@ use std::process::ExitCode;
 mod common;
 mod kinematics;
 mod perception;
+mod pipeline;
 mod solver;
 
 /// The benchmarks by name, with a one-line description.
@@ -22,6 +23,10 @@ const BENCHES: &[(&str, &str)] = &[
         "SE(3) constraint solve: LM on SE(3) vs scipy trust-constr",
     ),
     (
+        "pipeline",
+        "the whole pipeline on the shipped captures with replayed VLM answers, per stage",
+    ),
+    (
         "kinematics",
         "Panda FK, Jacobian and IK vs Pinocchio (same URDF)",
     ),
@@ -33,6 +38,7 @@ fn run(name: &str, args: &[String]) -> anyhow::Result<()> {
         "solver" => solver::run(args),
         "kinematics" => kinematics::run(args),
         "perception" => perception::run(args),
+        "pipeline" => pipeline::run(args),
         _ => anyhow::bail!("unknown benchmark {name:?}; known: {}", names()),
     }
 }

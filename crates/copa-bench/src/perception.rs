@@ -4,7 +4,7 @@
 //! the same height band above the table, DBSCAN eps = our cluster tolerance), in the same run.
 //!
 //! Times are wall-clock medians over `--rounds R` (default 7) per frame, then the median over
-//! frames. Grasp quality: of each frame's ten best grasps, the fraction that are collision-free
+//! frames; `--verbose` prints each rejected top-10 grasp. Grasp quality: of each frame's ten best grasps, the fraction that are collision-free
 //! against every point of the cloud and hold at least 10 points of the frame's ground-truth object
 //! mask (`segmask_N.png`) between the fingers.
 
@@ -60,6 +60,7 @@ fn ms(t: Instant) -> f64 {
 
 pub fn run(args: &[String]) -> Result<()> {
     let rounds = flag(args, "--rounds", 7)?.max(1);
+    let verbose = args.iter().any(|a| a == "--verbose");
     let shared =
         common::shared_dir().context("the shared data folder is missing (COPA_SHARED_DIR)")?;
     let dir = shared.join("data/captures/gqcnn-primesense-clutter");
@@ -133,7 +134,7 @@ pub fn run(args: &[String]) -> Result<()> {
             if c.collisions == 0 && c.target_between >= 10 {
                 valid += 1;
                 frame_valid += 1;
-            } else {
+            } else if verbose {
                 println!(
                     "  frame {name}: rejected top-10 grasp, {} points in the gripper, {} ground-truth object points between the fingers (centre {:.3?})",
                     c.collisions,

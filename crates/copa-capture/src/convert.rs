@@ -5,12 +5,13 @@
 //! - [`mcap_to_folder`]: every colour frame of every camera (with its nearest depth) becomes a frame
 //!   of a capture folder: `color_<i>.png`, `depth_<i>.npy` (float32 metres, 0 = no reading) and a
 //!   `camera.json`. One camera writes into the folder, several write one sub-folder each, named by
-//!   camera. A folder has one pose per camera: the first frame's `world_from_camera` is written.
+//!   camera. Each frame keeps its own `world_from_camera` (a moving camera writes per-frame poses
+//!   into `camera.json`'s `frames`, see [`crate::folder`]).
 
 use std::path::{Path, PathBuf};
 
 use crate::CaptureError;
-use crate::folder::{CameraFrame, CaptureFolder};
+use crate::folder::{CameraFrame, CameraJsonFiles, CaptureFolder, write_camera_json};
 use crate::mcap_in::{McapCapture, Progress};
 use crate::mcap_out::{Ros2CaptureWriter, Ros2WriteOptions};
 use crate::observation::{FrameSelect, ObservationOptions};
@@ -81,30 +82,6 @@ fn write_folder_frame(dir: &Path, index: usize, frame: &CameraFrame) -> Result<(
     )
 }
 
-fn write_camera_json(dir: &Path, frame: &CameraFrame, count: usize) -> Result<(), CaptureError> {
-    let c = &frame.camera;
-    let q = frame.world_from_camera.rotation;
-    let t = frame.world_from_camera.translation.vector;
-    let distortion = match &c.distortion {
-        Some(d) => serde_json::json!(d.coefficients()),
-        None => serde_json::json!("none"),
-    };
-    let frames: Vec<String> = (0..count).map(|i| i.to_string()).collect();
-    let json = serde_json::json!({
-        "intrinsics": {"width": c.width, "height": c.height, "fx": c.fx, "fy": c.fy, "cx": c.cx, "cy": c.cy,
-                       "distortion": distortion},
-        "world_from_camera": {"translation": [t.x, t.y, t.z], "rotation_xyzw": [q.i, q.j, q.k, q.w]},
-        "frames": frames,
-        "files": {"color": "color_{i}.png", "depth": "depth_{i}.npy"},
-    });
-    let path = dir.join("camera.json");
-    let text = serde_json::to_string_pretty(&json).map_err(|e| CaptureError::Json {
-        path: path.clone(),
-        message: e.to_string(),
-    })?;
-    std::fs::write(&path, text + "\n").map_err(io(&path))
-}
-
 /// Writes every colour frame of every camera of an MCAP capture into capture folders; returns the
 /// folders written with their frame counts. `options` give the world frame, tolerances and explicit
 /// topics (its `frame` is ignored).
@@ -114,15 +91,7 @@ pub fn mcap_to_folder(
     options: &ObservationOptions,
     mut progress: Option<Progress<'_>>,
 ) -> Result<Vec<(PathBuf, usize)>, CaptureError> {
-    let cameras = if options.cameras.is_empty() {
-        capture.cameras()
-    } else {
-        options
-            .cameras
-            .iter()
-            .map(|c| capture.complete_camera(c))
-            .collect()
-    };
+    let cameras = capture.cameras_for(options);
     if cameras.is_empty() {
         // Let the observation builder say what is missing.
         capture.observation(options)?;
@@ -141,7 +110,8 @@ pub fn mcap_to_folder(
         };
         std::fs::create_dir_all(&dir).map_err(io(&dir))?;
         let n = capture.color_stamps(cam).len();
-        let mut first: Option<CameraFrame> = None;
+        let mut camera = None;
+        let mut poses = Vec::with_capacity(n);
         for i in 0..n {
             if let Some(p) = progress.as_mut() {
                 p(done, Some(total));
@@ -154,12 +124,20 @@ pub fn mcap_to_folder(
             })?;
             let frame = &obs.cameras[0].frame;
             write_folder_frame(&dir, i, frame)?;
-            if first.is_none() {
-                first = Some(frame.clone());
-            }
+            camera.get_or_insert(frame.camera);
+            poses.push((i.to_string(), frame.world_from_camera));
         }
-        if let Some(f) = &first {
-            write_camera_json(&dir, f, n)?;
+        if let Some(camera) = &camera {
+            write_camera_json(
+                &dir,
+                camera,
+                &poses,
+                &CameraJsonFiles {
+                    color: "color_{i}.png",
+                    depth: "depth_{i}.npy",
+                    depth_scale: None,
+                },
+            )?;
         }
         written.push((dir, n));
     }

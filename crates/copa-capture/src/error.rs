@@ -76,6 +76,23 @@ pub enum CaptureError {
         /// What the MCAP reader said.
         message: String,
     },
+    /// An MCAP record whose framing is broken: a length that runs past the end of its record,
+    /// chunk or file, a chunk with an unknown compression or an absurd uncompressed size, or a
+    /// record that names a schema or channel the file never defines. Found before the record is
+    /// parsed, so a corrupt length never becomes an allocation.
+    #[error("{}: corrupt MCAP {kind} record at {}: {why}", path.display(), record_place(*offset, *chunk_offset))]
+    McapRecord {
+        /// The file.
+        path: PathBuf,
+        /// Byte offset in the file of the record, or of the chunk that holds it.
+        offset: u64,
+        /// For a record inside a chunk: its byte offset in the chunk's uncompressed records.
+        chunk_offset: Option<u64>,
+        /// The record kind (`schema`, `channel`, `message`, `chunk`, ...).
+        kind: &'static str,
+        /// What is wrong, with the lengths claimed and available.
+        why: String,
+    },
     /// A message of a known schema could not be decoded.
     #[error("{}: topic `{topic}` ({schema}) message at {log_time_ns} ns: byte {offset}: {why}", path.display())]
     Decode {
@@ -176,6 +193,18 @@ pub enum CaptureError {
         /// The frames the tree knows, with their parents.
         known: String,
     },
+    /// The TF tree connects two frames, but an edge on the way has no sample near enough in time.
+    #[error("{}: no transform from `{from}` to `{to}` at {} ns: the edge `{}` -> `{}` is sampled from {} to {} ns, {:.3} s away (more than the tolerance of {} s)", path.display(), gap.time_ns, gap.parent, gap.child, gap.first_ns, gap.last_ns, gap.gap_s, gap.tolerance_s)]
+    TfOutOfRange {
+        /// The file.
+        path: PathBuf,
+        /// The frame transformed from.
+        from: String,
+        /// The frame asked for.
+        to: String,
+        /// The edge without a near sample and how far the time lies from its samples.
+        gap: Box<TfGap>,
+    },
     /// An output file could not be written.
     #[error("{}: cannot write: {message}", path.display())]
     Write {
@@ -187,6 +216,32 @@ pub enum CaptureError {
     /// A geometric computation on the capture failed.
     #[error(transparent)]
     Geom(#[from] copa_geom::GeomError),
+}
+
+/// A TF edge that has no sample near the time of a lookup (see [`CaptureError::TfOutOfRange`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TfGap {
+    /// The edge's parent frame.
+    pub parent: String,
+    /// Its child frame.
+    pub child: String,
+    /// The time asked for, nanoseconds.
+    pub time_ns: u64,
+    /// The edge's first sample, nanoseconds.
+    pub first_ns: u64,
+    /// The edge's last sample, nanoseconds.
+    pub last_ns: u64,
+    /// How far outside the samples the time lies, seconds.
+    pub gap_s: f64,
+    /// The tolerance, seconds.
+    pub tolerance_s: f64,
+}
+
+fn record_place(offset: u64, chunk_offset: Option<u64>) -> String {
+    match chunk_offset {
+        None => format!("byte {offset}"),
+        Some(c) => format!("byte {c} of the records of the chunk at byte {offset}"),
+    }
 }
 
 /// A message that could not be decoded: the byte offset and what was wrong there.

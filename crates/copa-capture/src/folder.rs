@@ -26,13 +26,29 @@
 //!   `{"R_row_major": 3x3, "t": [x, y, z]}`, or `{"matrix_row_major": 4x4}`. The rotation must be
 //!   orthonormal within 1e-3 (it is re-orthonormalised).
 //! - `frames` (optional): frame names; without it, every `color_*.png` / `color_*.jpg` names one.
+//!   An entry may also be an object `{"name": "1", "world_from_camera": {...}}` that gives that
+//!   frame its own camera pose (a moving camera); names and objects may be mixed.
+//! - `world_from_camera` is the pose of every frame without its own; it may be left out when
+//!   every frame listed has one.
 //! - `files` (optional): name patterns where `{i}` is the frame name; only the first word of each
 //!   value is used, so a description may follow it. Defaults `color_{i}.png`, then `.jpg`, and
 //!   `depth_{i}.npy`, then `.png`.
 //! - `depth_scale` (optional, default 0.001): metres per unit of 16-bit depth.
 //!
 //! Unknown fields are ignored (a `description` is welcome).
+//!
+//! A moving camera, two frames:
+//! ```json
+//! {
+//!   "intrinsics": {"width": 640, "height": 480, "fx": 525.0, "fy": 525.0, "cx": 319.5, "cy": 239.5},
+//!   "frames": [
+//!     {"name": "0", "world_from_camera": {"translation": [0.2, 0.0, 0.9], "rotation_xyzw": [0.0, 1.0, 0.0, 0.0]}},
+//!     {"name": "1", "world_from_camera": {"translation": [0.2, 0.1, 0.9], "rotation_xyzw": [0.0, 1.0, 0.0, 0.0]}}
+//!   ]
+//! }
+//! ```
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use copa_geom::camera::{PinholeCamera, PlumbBob};
@@ -46,9 +62,10 @@ use crate::images::{RgbImage, read_depth, read_rgb};
 #[derive(Debug, Deserialize)]
 struct CameraFile {
     intrinsics: Intrinsics,
-    world_from_camera: PoseFile,
     #[serde(default)]
-    frames: Option<Vec<String>>,
+    world_from_camera: Option<PoseFile>,
+    #[serde(default)]
+    frames: Option<Vec<FrameEntry>>,
     #[serde(default)]
     files: Option<FilesFile>,
     #[serde(default)]
@@ -79,6 +96,17 @@ struct PoseFile {
     t: Option<[f64; 3]>,
     #[serde(default)]
     matrix_row_major: Option<[[f64; 4]; 4]>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum FrameEntry {
+    Name(String),
+    Posed {
+        name: String,
+        #[serde(default)]
+        world_from_camera: Option<Box<PoseFile>>,
+    },
 }
 
 #[derive(Debug, Deserialize)]
@@ -121,6 +149,7 @@ pub struct CaptureFolder {
     dir: PathBuf,
     camera: PinholeCamera,
     world_from_camera: Isometry3<f64>,
+    frame_poses: BTreeMap<String, Isometry3<f64>>,
     frames: Vec<String>,
     color_pattern: Option<String>,
     depth_pattern: Option<String>,
@@ -164,25 +193,27 @@ fn rotation_from_matrix(
     ))
 }
 
-fn parse_pose(path: &Path, p: &PoseFile) -> Result<Isometry3<f64>, CaptureError> {
+/// Parses a pose; `at` is its field path (`world_from_camera`, `frames[2].world_from_camera`).
+fn parse_pose(path: &Path, at: &str, p: &PoseFile) -> Result<Isometry3<f64>, CaptureError> {
+    let name = |f: &str| format!("{at}.{f}");
     let (rotation, translation) = if let (Some(t), Some(q)) = (p.translation, p.rotation_xyzw) {
-        finite(path, "world_from_camera.translation", &t)?;
-        finite(path, "world_from_camera.rotation_xyzw", &q)?;
+        finite(path, &name("translation"), &t)?;
+        finite(path, &name("rotation_xyzw"), &q)?;
         let quat = Quaternion::new(q[3], q[0], q[1], q[2]);
         let norm = quat.norm();
         if (norm - 1.0).abs() > 1e-3 {
             return Err(field(
                 path,
-                "world_from_camera.rotation_xyzw",
+                &name("rotation_xyzw"),
                 format!("quaternion norm is {norm:.6}, expected 1 (order is x y z w)"),
             ));
         }
         (UnitQuaternion::from_quaternion(quat), Vector3::from(t))
     } else if let (Some(r), Some(t)) = (p.r_row_major, p.t) {
-        finite(path, "world_from_camera.t", &t)?;
+        finite(path, &name("t"), &t)?;
         let m = Matrix3::from_fn(|i, j| r[i][j]);
         (
-            rotation_from_matrix(path, "world_from_camera.R_row_major", m)?,
+            rotation_from_matrix(path, &name("R_row_major"), m)?,
             Vector3::from(t),
         )
     } else if let Some(m4) = p.matrix_row_major {
@@ -191,20 +222,20 @@ fn parse_pose(path: &Path, p: &PoseFile) -> Result<Isometry3<f64>, CaptureError>
         if bottom != [0.0, 0.0, 0.0, 1.0] {
             return Err(field(
                 path,
-                "world_from_camera.matrix_row_major",
+                &name("matrix_row_major"),
                 format!("last row must be [0, 0, 0, 1], got {bottom:?}"),
             ));
         }
         let t = [m4[0][3], m4[1][3], m4[2][3]];
-        finite(path, "world_from_camera.matrix_row_major", &t)?;
+        finite(path, &name("matrix_row_major"), &t)?;
         (
-            rotation_from_matrix(path, "world_from_camera.matrix_row_major", m)?,
+            rotation_from_matrix(path, &name("matrix_row_major"), m)?,
             Vector3::from(t),
         )
     } else {
         return Err(field(
             path,
-            "world_from_camera",
+            at,
             "needs {translation, rotation_xyzw}, {R_row_major, t} or {matrix_row_major}",
         ));
     };
@@ -279,10 +310,13 @@ fn pattern(
 pub struct CameraConfig {
     /// The camera.
     pub camera: PinholeCamera,
-    /// Its pose in the world.
+    /// Its pose in the world for every frame without its own pose (with no top-level
+    /// `world_from_camera`: the first listed frame's pose).
     pub world_from_camera: Isometry3<f64>,
     /// Frame names, when listed (never empty).
     pub frames: Option<Vec<String>>,
+    /// The frames that have their own pose, by name.
+    pub frame_poses: BTreeMap<String, Isometry3<f64>>,
     /// Colour file pattern with `{i}`, when given.
     pub color_pattern: Option<String>,
     /// Depth file pattern with `{i}`, when given.
@@ -317,7 +351,62 @@ pub fn parse_camera_json(path: &Path, text: &str) -> Result<CameraConfig, Captur
             format!("{}x{} is too large", camera.width, camera.height),
         ));
     }
-    let world_from_camera = parse_pose(path, &file.world_from_camera)?;
+    let mut frames = None;
+    let mut frame_poses = BTreeMap::new();
+    let mut first_pose = None;
+    if let Some(list) = &file.frames {
+        let mut names = Vec::with_capacity(list.len());
+        for (i, entry) in list.iter().enumerate() {
+            match entry {
+                FrameEntry::Name(n) => names.push(n.clone()),
+                FrameEntry::Posed {
+                    name,
+                    world_from_camera,
+                } => {
+                    if let Some(p) = world_from_camera {
+                        let pose = parse_pose(path, &format!("frames[{i}].world_from_camera"), p)?;
+                        first_pose.get_or_insert(pose);
+                        if frame_poses.insert(name.clone(), pose).is_some() {
+                            return Err(field(
+                                path,
+                                &format!("frames[{i}].name"),
+                                format!("frame {name:?} is listed twice"),
+                            ));
+                        }
+                    }
+                    names.push(name.clone());
+                }
+            }
+        }
+        frames = Some(names);
+    }
+    let world_from_camera = match (&file.world_from_camera, first_pose) {
+        (Some(p), _) => parse_pose(path, "world_from_camera", p)?,
+        (None, Some(pose)) => {
+            let listed = frames.as_ref().map_or(0, Vec::len);
+            if frame_poses.len() < listed {
+                let missing = frames
+                    .iter()
+                    .flatten()
+                    .find(|n| !frame_poses.contains_key(*n))
+                    .cloned()
+                    .unwrap_or_default();
+                return Err(field(
+                    path,
+                    "world_from_camera",
+                    format!("missing, and frame {missing:?} has no world_from_camera of its own"),
+                ));
+            }
+            pose
+        }
+        (None, None) => {
+            return Err(field(
+                path,
+                "world_from_camera",
+                "missing: give the camera pose here or in every entry of `frames`",
+            ));
+        }
+    };
     let depth_scale = file.depth_scale.unwrap_or(0.001);
     if !(depth_scale.is_finite() && depth_scale > 0.0) {
         return Err(field(
@@ -329,13 +418,14 @@ pub fn parse_camera_json(path: &Path, text: &str) -> Result<CameraConfig, Captur
     let files = file.files.as_ref();
     let color_pattern = pattern(path, "files.color", &files.and_then(|f| f.color.clone()))?;
     let depth_pattern = pattern(path, "files.depth", &files.and_then(|f| f.depth.clone()))?;
-    if file.frames.as_ref().is_some_and(|f| f.is_empty()) {
+    if frames.as_ref().is_some_and(|f: &Vec<String>| f.is_empty()) {
         return Err(field(path, "frames", "is empty"));
     }
     Ok(CameraConfig {
         camera,
         world_from_camera,
-        frames: file.frames,
+        frames,
+        frame_poses,
         color_pattern,
         depth_pattern,
         depth_scale,
@@ -366,6 +456,7 @@ impl CaptureFolder {
             dir: dir.to_path_buf(),
             camera: config.camera,
             world_from_camera: config.world_from_camera,
+            frame_poses: config.frame_poses,
             frames,
             color_pattern: config.color_pattern,
             depth_pattern: config.depth_pattern,
@@ -388,9 +479,17 @@ impl CaptureFolder {
         &self.camera
     }
 
-    /// The camera's pose in the world.
+    /// The camera's pose in the world for frames without their own (see [`CaptureFolder::frame_pose`]).
     pub fn world_from_camera(&self) -> &Isometry3<f64> {
         &self.world_from_camera
+    }
+
+    /// The camera's pose in the world at one frame: its own pose when `camera.json` gives one,
+    /// else the folder's.
+    pub fn frame_pose(&self, frame: &str) -> &Isometry3<f64> {
+        self.frame_poses
+            .get(frame)
+            .unwrap_or(&self.world_from_camera)
     }
 
     fn resolve(&self, pattern: &Option<String>, defaults: &[&str], frame: &str) -> PathBuf {
@@ -449,7 +548,7 @@ impl CaptureFolder {
             rgb,
             depth,
             camera: self.camera,
-            world_from_camera: self.world_from_camera,
+            world_from_camera: *self.frame_pose(frame),
         })
     }
 }
@@ -532,28 +631,87 @@ pub fn write_frame(dir: &Path, frame: &CameraFrame, frames: &[String]) -> Result
             path: depth_path.clone(),
             message: e.to_string(),
         })?;
-    let c = &frame.camera;
-    let q = frame.world_from_camera.rotation;
-    let t = frame.world_from_camera.translation.vector;
+    let poses: Vec<(String, Isometry3<f64>)> = frames
+        .iter()
+        .map(|f| (f.clone(), frame.world_from_camera))
+        .collect();
+    write_camera_json(
+        dir,
+        &frame.camera,
+        &poses,
+        &CameraJsonFiles {
+            color: "color_{i}.png",
+            depth: "depth_{i}.png",
+            depth_scale: Some(0.001),
+        },
+    )
+}
+
+/// The file patterns and depth scale [`write_camera_json`] records.
+#[derive(Debug, Clone, Copy)]
+pub struct CameraJsonFiles<'a> {
+    /// Colour file pattern with `{i}`.
+    pub color: &'a str,
+    /// Depth file pattern with `{i}`.
+    pub depth: &'a str,
+    /// Metres per unit of 16-bit depth, when depth is stored as 16-bit.
+    pub depth_scale: Option<f64>,
+}
+
+fn pose_json(pose: &Isometry3<f64>) -> serde_json::Value {
+    let q = pose.rotation;
+    let t = pose.translation.vector;
+    serde_json::json!({"translation": [t.x, t.y, t.z], "rotation_xyzw": [q.i, q.j, q.k, q.w]})
+}
+
+/// Writes `dir/camera.json` for frames of one camera, each with its pose: the first frame's pose
+/// as `world_from_camera`, and, when any frame's pose differs from it, every frame as
+/// `{"name", "world_from_camera"}` (see the module docs).
+pub fn write_camera_json(
+    dir: &Path,
+    camera: &PinholeCamera,
+    frames: &[(String, Isometry3<f64>)],
+    files: &CameraJsonFiles<'_>,
+) -> Result<(), CaptureError> {
+    let c = camera;
     let distortion = match &c.distortion {
         Some(d) => serde_json::json!(d.coefficients()),
         None => serde_json::json!("none"),
     };
-    let json = serde_json::json!({
+    let first = frames
+        .first()
+        .map(|f| f.1)
+        .unwrap_or_else(Isometry3::identity);
+    let moving = frames.iter().any(|f| f.1 != first);
+    let listed: Vec<serde_json::Value> = frames
+        .iter()
+        .map(|(name, pose)| {
+            if moving {
+                serde_json::json!({"name": name, "world_from_camera": pose_json(pose)})
+            } else {
+                serde_json::json!(name)
+            }
+        })
+        .collect();
+    let mut json = serde_json::json!({
         "intrinsics": {"width": c.width, "height": c.height, "fx": c.fx, "fy": c.fy, "cx": c.cx, "cy": c.cy,
                        "distortion": distortion},
-        "world_from_camera": {"translation": [t.x, t.y, t.z], "rotation_xyzw": [q.i, q.j, q.k, q.w]},
-        "frames": frames,
-        "files": {"color": "color_{i}.png", "depth": "depth_{i}.png"},
-        "depth_scale": 0.001,
+        "world_from_camera": pose_json(&first),
+        "frames": listed,
+        "files": {"color": files.color, "depth": files.depth},
     });
+    if let Some(scale) = files.depth_scale {
+        json["depth_scale"] = serde_json::json!(scale);
+    }
     let json_path = dir.join("camera.json");
     let text = serde_json::to_string_pretty(&json).map_err(|e| CaptureError::Json {
         path: json_path.clone(),
         message: e.to_string(),
     })?;
-    std::fs::write(&json_path, text + "\n").map_err(io(&json_path))?;
-    Ok(())
+    std::fs::write(&json_path, text + "\n").map_err(|source| CaptureError::Io {
+        path: json_path.clone(),
+        source,
+    })
 }
 
 /// Writes a mask as an 8-bit PNG (255 = set).

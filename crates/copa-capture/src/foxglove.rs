@@ -618,6 +618,26 @@ fn offset_of(data: &[u8], sub: &[u8]) -> usize {
     (sub.as_ptr() as usize).saturating_sub(data.as_ptr() as usize)
 }
 
+/// Walks the fields of a protobuf message that starts at byte `base` of the whole message: field 1
+/// is its `timestamp` (returned, nanoseconds), every other field goes to `each` with its offset.
+fn pb_stamped<'a>(
+    data: &'a [u8],
+    base: usize,
+    mut each: impl FnMut(u64, Pb<'a>, usize) -> Result<(), WireError>,
+) -> Result<u64, WireError> {
+    let mut stamp = 0;
+    let mut r = PbReader::new(data, base);
+    while let Some((f, v, at)) = r.next_field()? {
+        if f == 1 {
+            let b = pb_bytes(v, at, "timestamp")?;
+            stamp = pb_time(b, base + offset_of(data, b))?;
+        } else {
+            each(f, v, at)?;
+        }
+    }
+    Ok(stamp)
+}
+
 /// Decodes a `foxglove.RawImage`.
 pub fn decode_raw_image(encoding: Encoding, data: &[u8]) -> Result<ImageMsg, WireError> {
     if encoding == Encoding::Json {
@@ -643,13 +663,8 @@ pub fn decode_raw_image(encoding: Encoding, data: &[u8]) -> Result<ImageMsg, Wir
         step: 0,
         data: Vec::new(),
     };
-    let mut r = PbReader::new(data, 0);
-    while let Some((f, v, at)) = r.next_field()? {
+    m.stamp_ns = pb_stamped(data, 0, |f, v, at| {
         match f {
-            1 => {
-                let b = pb_bytes(v, at, "timestamp")?;
-                m.stamp_ns = pb_time(b, offset_of(data, b))?;
-            }
             7 => m.frame_id = pb_string(v, at, "frame_id")?,
             2 => m.width = pb_u32(v, at, "width")?,
             3 => m.height = pb_u32(v, at, "height")?,
@@ -658,7 +673,8 @@ pub fn decode_raw_image(encoding: Encoding, data: &[u8]) -> Result<ImageMsg, Wir
             6 => m.data = pb_bytes(v, at, "data")?.to_vec(),
             _ => {}
         }
-    }
+        Ok(())
+    })?;
     Ok(m)
 }
 
@@ -682,19 +698,15 @@ pub fn decode_compressed_image(
         format: String::new(),
         data: Vec::new(),
     };
-    let mut r = PbReader::new(data, 0);
-    while let Some((f, v, at)) = r.next_field()? {
+    m.stamp_ns = pb_stamped(data, 0, |f, v, at| {
         match f {
-            1 => {
-                let b = pb_bytes(v, at, "timestamp")?;
-                m.stamp_ns = pb_time(b, offset_of(data, b))?;
-            }
             4 => m.frame_id = pb_string(v, at, "frame_id")?,
             2 => m.data = pb_bytes(v, at, "data")?.to_vec(),
             3 => m.format = pb_string(v, at, "format")?,
             _ => {}
         }
-    }
+        Ok(())
+    })?;
     Ok(m)
 }
 
@@ -717,13 +729,8 @@ pub fn decode_camera_calibration(
         from_json(data)?
     } else {
         let mut m = CameraCalibration::default();
-        let mut r = PbReader::new(data, 0);
-        while let Some((f, v, at)) = r.next_field()? {
+        let stamp = pb_stamped(data, 0, |f, v, at| {
             match f {
-                1 => {
-                    let b = pb_bytes(v, at, "timestamp")?;
-                    m.timestamp = Time::from_ns(pb_time(b, offset_of(data, b))?);
-                }
                 9 => m.frame_id = pb_string(v, at, "frame_id")?,
                 2 => m.width = pb_u32(v, at, "width")?,
                 3 => m.height = pb_u32(v, at, "height")?,
@@ -734,7 +741,9 @@ pub fn decode_camera_calibration(
                 8 => pb_f64s(v, at, "P", &mut m.p)?,
                 _ => {}
             }
-        }
+            Ok(())
+        })?;
+        m.timestamp = Time::from_ns(stamp);
         m
     };
     Ok(CameraInfoMsg {
@@ -766,13 +775,8 @@ fn pb_frame_transform(data: &[u8], base: usize) -> Result<FrameTransform, WireEr
         // present rotation is 0.
         ..FrameTransform::default()
     };
-    let mut r = PbReader::new(data, base);
-    while let Some((f, v, at)) = r.next_field()? {
+    let stamp = pb_stamped(data, base, |f, v, at| {
         match f {
-            1 => {
-                let b = pb_bytes(v, at, "timestamp")?;
-                t.timestamp = Time::from_ns(pb_time(b, at)?);
-            }
             2 => t.parent_frame_id = pb_string(v, at, "parent_frame_id")?,
             3 => t.child_frame_id = pb_string(v, at, "child_frame_id")?,
             4 => {
@@ -796,7 +800,9 @@ fn pb_frame_transform(data: &[u8], base: usize) -> Result<FrameTransform, WireEr
             }
             _ => {}
         }
-    }
+        Ok(())
+    })?;
+    t.timestamp = Time::from_ns(stamp);
     Ok(t)
 }
 

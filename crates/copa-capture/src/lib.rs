@@ -19,12 +19,24 @@
 //!   messages are `x y z w`.
 //! - Pixels are `(u, v)` = (column, row), origin top-left. Times are nanoseconds in messages and
 //!   seconds in settings and plans.
+//! - A capture folder may give each frame its own `world_from_camera` (a moving camera); MCAP
+//!   poses come from the TF tree at the colour image's time, interpolated between samples
+//!   (translation linearly, rotation by slerp), clamped to the nearest sample within
+//!   [`ObservationOptions::tf_tolerance_s`] outside the sampled span, an error beyond it.
 //! - Malformed input is a [`CaptureError`] naming the file, topic, field or byte offset, never a
-//!   panic.
+//!   panic. Every MCAP record's framing and length prefixes are checked by copa before the `mcap`
+//!   crate parses it, so a corrupt length is an error ([`CaptureError::McapRecord`]), not an
+//!   allocation.
+//!
+//! [`open`] takes either kind of capture (an MCAP file, or a folder) and returns one
+//! [`Observation`]; it is what commands that accept a capture call.
 //!
 //! ## Example
 //! ```no_run
 //! use copa_capture::{McapCapture, ObservationOptions};
+//! // Either kind of capture, one moment of it.
+//! let obs = copa_capture::open("fixtures/captures/tabletop".as_ref(), &ObservationOptions::default())?;
+//! assert_eq!(obs.cameras.len(), 1);
 //! let capture = McapCapture::read("recording.mcap".as_ref())?;
 //! let obs = capture.observation(&ObservationOptions {
 //!     world_frame: Some("panda_link0".into()),
@@ -50,12 +62,13 @@ pub mod foxglove;
 pub mod images;
 pub mod mcap_in;
 pub mod mcap_out;
+mod mcap_records;
 pub mod messages;
 pub mod observation;
 pub mod pixels;
 pub mod plan;
 
-pub use error::{CaptureError, WireError};
+pub use error::{CaptureError, TfGap, WireError};
 pub use mcap_in::McapCapture;
-pub use observation::{Observation, ObservationOptions};
+pub use observation::{Observation, ObservationOptions, open};
 pub use plan::Plan;

@@ -12,6 +12,12 @@
 //! | `foxglove.FrameTransform`, `foxglove.FrameTransforms` | `json`, `protobuf` |
 //!
 //! Times are nanoseconds. A message's time is its header stamp, or its log time when the stamp is 0.
+//!
+//! Before any record is parsed, copa walks the file's record framing itself: every record length
+//! must fit in the file or its chunk, every string, map, array and data length inside a record
+//! must fit in that record, and a compressed chunk may claim at most [`MAX_COMPRESSION_RATIO`]
+//! times its size (plus 1 MiB, at most [`MAX_CHUNK_UNCOMPRESSED`]) once decompressed. A record
+//! that breaks these rules is a [`CaptureError::McapRecord`] naming its kind and byte offset.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -52,11 +58,11 @@ pub struct TopicInfo {
     pub encoding: String,
     /// What copa makes of it.
     pub kind: TopicKind,
-    /// Number of messages.
+    /// Number of messages (0 for a channel without messages).
     pub count: u64,
-    /// First log time, nanoseconds.
+    /// First log time, nanoseconds (0 without messages).
     pub first_ns: u64,
-    /// Last log time, nanoseconds.
+    /// Last log time, nanoseconds (0 without messages).
     pub last_ns: u64,
     /// Frame id of the first message (images, camera info).
     pub frame_id: Option<String>,
@@ -184,8 +190,7 @@ fn decode(schema: &str, encoding: &str, data: &[u8]) -> Result<Option<Decoded>, 
     }))
 }
 
-/// The largest uncompressed/compressed size ratio of a chunk that copa accepts.
-pub const MAX_COMPRESSION_RATIO: u64 = 1024;
+pub use crate::mcap_records::{MAX_CHUNK_UNCOMPRESSED, MAX_COMPRESSION_RATIO};
 
 /// Progress of a long read: messages done and, when the file's statistics say, the total.
 pub type Progress<'a> = &'a mut dyn FnMut(u64, Option<u64>);
@@ -224,28 +229,10 @@ impl McapCapture {
                 bytes.len()
             )));
         }
-        // The MCAP reader trusts a chunk's claimed uncompressed size; refuse absurd claims before
-        // it allocates them (a corrupt or hostile file would otherwise ask for terabytes).
-        for record in mcap::read::LinearReader::new(bytes).map_err(|e| mcap_err(e.to_string()))? {
-            let record = record.map_err(|e| mcap_err(e.to_string()))?;
-            if let mcap::records::Record::Chunk { header, data } = record {
-                let limit = (data.len() as u64)
-                    .saturating_mul(MAX_COMPRESSION_RATIO)
-                    .saturating_add(1 << 20);
-                if header.uncompressed_size > limit {
-                    return Err(mcap_err(format!(
-                        "a chunk of {} compressed bytes claims {} uncompressed bytes (more than {MAX_COMPRESSION_RATIO} times its size); the file is corrupt",
-                        data.len(),
-                        header.uncompressed_size
-                    )));
-                }
-            }
-        }
-        let total = mcap::Summary::read(bytes)
-            .ok()
-            .flatten()
-            .and_then(|s| s.stats.map(|st| st.message_count));
-        let stream = mcap::MessageStream::new(bytes).map_err(|e| mcap_err(e.to_string()))?;
+        // Every record's framing and length prefixes are checked before the `mcap` crate parses
+        // any of it (see `mcap_records`).
+        let records = crate::mcap_records::top_level(path, bytes)?;
+        let total = crate::mcap_records::message_count(&records);
         let mut capture = McapCapture {
             path: path.to_path_buf(),
             topics: Vec::new(),
@@ -255,19 +242,16 @@ impl McapCapture {
             joints: BTreeMap::new(),
         };
         let mut topics: BTreeMap<String, TopicInfo> = BTreeMap::new();
-        for (done, message) in stream.enumerate() {
-            let message = message.map_err(|e| mcap_err(e.to_string()))?;
+        let mut done: u64 = 0;
+        let channels = crate::mcap_records::for_each_message(path, &records, |message| {
             if let Some(p) = progress.as_mut()
-                && done % 256 == 0
+                && done.is_multiple_of(256)
             {
-                p(done as u64, total);
+                p(done, total);
             }
-            let channel = &message.channel;
-            let schema = channel
-                .schema
-                .as_ref()
-                .map(|s| s.name.clone())
-                .unwrap_or_default();
+            done += 1;
+            let channel = message.channel;
+            let schema = channel.schema.clone();
             let encoding = channel.message_encoding.clone();
             let kind = kind_of(&schema);
             let entry = topics
@@ -289,7 +273,7 @@ impl McapCapture {
             entry.first_ns = entry.first_ns.min(message.log_time);
             entry.last_ns = entry.last_ns.max(message.log_time);
             if kind == TopicKind::Other {
-                continue;
+                return Ok(());
             }
             let (expected, expected_text) = expected_encodings(&schema);
             if !expected.contains(&encoding.as_str()) {
@@ -302,7 +286,7 @@ impl McapCapture {
                 });
             }
             let decoded =
-                decode(&schema, &encoding, &message.data).map_err(|e| CaptureError::Decode {
+                decode(&schema, &encoding, message.data).map_err(|e| CaptureError::Decode {
                     path: path.to_path_buf(),
                     topic: channel.topic.clone(),
                     schema: format!("{schema} in {encoding}"),
@@ -357,7 +341,8 @@ impl McapCapture {
                     capture.joints.entry(topic).or_default().push(j);
                 }
             }
-        }
+            Ok(())
+        })?;
         for list in capture.images.values_mut() {
             list.sort_by_key(ImagePayload::stamp_ns);
         }
@@ -368,6 +353,22 @@ impl McapCapture {
             list.sort_by_key(|m| m.stamp_ns);
         }
         capture.tf.finish();
+        // Channels without messages are listed too, with a count of 0.
+        for c in channels {
+            topics.entry(c.topic.clone()).or_insert_with(|| TopicInfo {
+                topic: c.topic,
+                kind: kind_of(&c.schema),
+                schema: c.schema,
+                encoding: c.message_encoding,
+                count: 0,
+                first_ns: 0,
+                last_ns: 0,
+                frame_id: None,
+                size: None,
+                pixel_format: None,
+                is_depth: false,
+            });
+        }
         capture.topics = topics.into_values().collect();
         Ok(capture)
     }
@@ -404,8 +405,9 @@ impl McapCapture {
 
     /// The span of log times, nanoseconds, when the file has messages.
     pub fn time_span(&self) -> Option<(u64, u64)> {
-        let first = self.topics.iter().map(|t| t.first_ns).min()?;
-        let last = self.topics.iter().map(|t| t.last_ns).max()?;
+        let used = || self.topics.iter().filter(|t| t.count > 0);
+        let first = used().map(|t| t.first_ns).min()?;
+        let last = used().map(|t| t.last_ns).max()?;
         Some((first, last))
     }
 

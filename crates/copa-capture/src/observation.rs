@@ -12,9 +12,12 @@
 //! ## Time
 //! The first camera's colour frame is picked by [`FrameSelect`]; its depth is the nearest depth
 //! image within [`ObservationOptions::tolerance_s`]; other cameras take their colour frame nearest to
-//! it within [`ObservationOptions::sync_tolerance_s`]. Transforms are looked up at the colour time
-//! (each TF edge uses its sample nearest in time, without interpolation; `/tf_static` edges hold
-//! always).
+//! it within [`ObservationOptions::sync_tolerance_s`]. Transforms are looked up at the colour time:
+//! `/tf_static` edges hold always; a dynamic edge is interpolated between its two samples around
+//! that time (translation linearly, rotation by slerp). Before its first sample or after its last,
+//! the nearest sample is used when it is within [`ObservationOptions::tf_tolerance_s`] (0.1 s by
+//! default); farther away the observation fails with [`CaptureError::TfOutOfRange`], which names
+//! the edge, its sampled span and the gap.
 //!
 //! ## Depth registration
 //! Depth is registered to colour when it shares the colour image's frame id or comes from an
@@ -33,6 +36,7 @@ use copa_geom::camera::{PinholeCamera, PlumbBob};
 use nalgebra::{Isometry3, Point2};
 
 use crate::CaptureError;
+use crate::error::TfGap;
 use crate::folder::CameraFrame;
 use crate::images::RgbImage;
 use crate::mcap_in::{ImagePayload, McapCapture, TopicKind};
@@ -127,54 +131,138 @@ impl TfTree {
             .join(", ")
     }
 
-    fn parent_from_child(&self, child: &str, t: u64) -> Option<(&str, Isometry3<f64>)> {
-        let e = self.edges.get(child)?;
-        let i = e.samples.partition_point(|s| s.0 < t);
-        let best = [i.checked_sub(1), Some(i)]
-            .into_iter()
-            .flatten()
-            .filter_map(|j| e.samples.get(j))
-            .min_by_key(|s| s.0.abs_diff(t))?;
-        Some((&e.parent, best.1))
-    }
-
-    /// The chain from `frame` up to its root: `(ancestor, ancestor_from_frame)`, starting with
-    /// `(frame, identity)`.
-    fn chain(&self, frame: &str, t: u64) -> Vec<(String, Isometry3<f64>)> {
-        let mut out = vec![(frame.to_string(), Isometry3::identity())];
-        let mut current = frame.to_string();
-        let mut acc = Isometry3::identity();
-        while let Some((parent, p_from_c)) = self.parent_from_child(&current, t) {
-            if out.iter().any(|(f, _)| f == parent) || out.len() > 1024 {
+    /// The frames from `frame` up to its root, `frame` first.
+    fn ancestors(&self, frame: &str) -> Vec<String> {
+        let mut out = vec![frame.to_string()];
+        let mut current = frame;
+        while let Some(e) = self.edges.get(current) {
+            if out.contains(&e.parent) || out.len() > 1024 {
                 break; // a cycle in a corrupt file
             }
-            acc = p_from_c * acc;
-            out.push((parent.to_string(), acc));
-            current = parent.to_string();
+            out.push(e.parent.clone());
+            current = &e.parent;
         }
         out
     }
 
-    /// `target_from_source` at time `t`, when the tree connects the two frames.
-    pub fn lookup(&self, target: &str, source: &str, t: u64) -> Option<Isometry3<f64>> {
-        let up_source = self.chain(source, t);
-        let up_target = self.chain(target, t);
-        // The lowest common ancestor: the first of the source's ancestors on the target's chain.
-        for (ancestor, a_from_source) in &up_source {
-            if let Some((_, a_from_target)) = up_target.iter().find(|(f, _)| f == ancestor) {
-                return Some(a_from_target.inverse() * a_from_source);
-            }
+    /// The chain of edges between two frames: the frames from `source` up to the lowest common
+    /// ancestor and from `target` up to it, both without the ancestor itself.
+    fn path_between(&self, target: &str, source: &str) -> Option<(Vec<String>, Vec<String>)> {
+        let up_source = self.ancestors(source);
+        let up_target = self.ancestors(target);
+        let (i, j) = up_source
+            .iter()
+            .enumerate()
+            .find_map(|(i, f)| up_target.iter().position(|g| g == f).map(|j| (i, j)))?;
+        Some((up_source[..i].to_vec(), up_target[..j].to_vec()))
+    }
+
+    /// Whether the tree connects two frames (at any time).
+    pub fn connects(&self, target: &str, source: &str) -> bool {
+        self.path_between(target, source).is_some()
+    }
+
+    /// `parent_from_child` of one edge at time `t` (see [`TfTree::lookup`]).
+    fn edge_at(&self, child: &str, t: u64, tolerance_s: f64) -> Result<Isometry3<f64>, TfError> {
+        let e = self.edges.get(child).ok_or(TfError::NotConnected)?;
+        let (Some(first), Some(last)) = (e.samples.first(), e.samples.last()) else {
+            return Err(TfError::NotConnected);
+        };
+        if e.is_static {
+            return Ok(last.1);
         }
-        None
+        let outside = |sample: &(u64, Isometry3<f64>)| {
+            let gap_s = sample.0.abs_diff(t) as f64 * 1e-9;
+            if gap_s <= tolerance_s {
+                Ok(sample.1)
+            } else {
+                Err(TfError::OutOfRange(Box::new(TfGap {
+                    parent: e.parent.clone(),
+                    child: child.to_string(),
+                    time_ns: t,
+                    first_ns: first.0,
+                    last_ns: last.0,
+                    gap_s,
+                    tolerance_s,
+                })))
+            }
+        };
+        if t <= first.0 {
+            return outside(first);
+        }
+        if t >= last.0 {
+            return outside(last);
+        }
+        // first.0 < t < last.0: two samples bracket t.
+        let i = e.samples.partition_point(|s| s.0 < t);
+        let (a, b) = (&e.samples[i - 1], &e.samples[i]);
+        if b.0 == t {
+            return Ok(b.1);
+        }
+        let alpha = (t - a.0) as f64 / (b.0 - a.0) as f64;
+        let translation = a.1.translation.vector.lerp(&b.1.translation.vector, alpha);
+        let rotation =
+            a.1.rotation
+                .try_slerp(&b.1.rotation, alpha, 1e-12)
+                .unwrap_or(if alpha < 0.5 {
+                    a.1.rotation
+                } else {
+                    b.1.rotation
+                });
+        Ok(Isometry3::from_parts(translation.into(), rotation))
+    }
+
+    fn up_to_ancestor(
+        &self,
+        frames: &[String],
+        t: u64,
+        tolerance_s: f64,
+    ) -> Result<Isometry3<f64>, TfError> {
+        let mut acc = Isometry3::identity();
+        for f in frames {
+            acc = self.edge_at(f, t, tolerance_s)? * acc;
+        }
+        Ok(acc)
+    }
+
+    /// `target_from_source` at time `t`, nanoseconds.
+    ///
+    /// Each edge of the chain between the frames is evaluated at `t`: a `/tf_static` edge is used
+    /// as it is at any time; a dynamic edge is interpolated between the two samples around `t`
+    /// (translation linearly, rotation by slerp). Outside an edge's sampled span its nearest sample
+    /// is used when it is at most `tolerance_s` seconds away; farther than that the lookup fails
+    /// with [`TfError::OutOfRange`], naming the edge and the gap.
+    pub fn lookup(
+        &self,
+        target: &str,
+        source: &str,
+        t: u64,
+        tolerance_s: f64,
+    ) -> Result<Isometry3<f64>, TfError> {
+        let (from_source, from_target) = self
+            .path_between(target, source)
+            .ok_or(TfError::NotConnected)?;
+        let a_from_source = self.up_to_ancestor(&from_source, t, tolerance_s)?;
+        let a_from_target = self.up_to_ancestor(&from_target, t, tolerance_s)?;
+        Ok(a_from_target.inverse() * a_from_source)
     }
 
     /// The root of a frame's chain.
-    pub fn root_of(&self, frame: &str, t: u64) -> String {
-        self.chain(frame, t)
+    pub fn root_of(&self, frame: &str) -> String {
+        self.ancestors(frame)
             .pop()
-            .map(|(f, _)| f)
             .unwrap_or_else(|| frame.to_string())
     }
+}
+
+/// Why a [`TfTree::lookup`] failed.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum TfError {
+    /// The tree has no chain of transforms between the two frames.
+    NotConnected,
+    /// An edge of the chain has no sample within the tolerance of the time asked for.
+    OutOfRange(Box<TfGap>),
 }
 
 /// The topics of one camera. Only `color` is needed; discovery fills the rest.
@@ -221,6 +309,9 @@ pub struct ObservationOptions {
     pub world_frame: Option<String>,
     /// Metres per unit of 16-bit depth.
     pub depth_scale: f64,
+    /// How far outside a dynamic TF edge's samples a lookup may fall and still use the nearest
+    /// sample, seconds (see [`TfTree::lookup`]).
+    pub tf_tolerance_s: f64,
 }
 
 impl Default for ObservationOptions {
@@ -232,6 +323,7 @@ impl Default for ObservationOptions {
             sync_tolerance_s: 0.2,
             world_frame: None,
             depth_scale: 0.001,
+            tf_tolerance_s: 0.1,
         }
     }
 }
@@ -510,11 +602,10 @@ impl McapCapture {
         out
     }
 
-    fn resolve_cameras(
-        &self,
-        options: &ObservationOptions,
-    ) -> Result<Vec<CameraTopics>, CaptureError> {
-        let cams: Vec<CameraTopics> = if options.cameras.is_empty() {
+    /// The cameras `options` name, completed by discovery, or every discovered camera when it
+    /// names none.
+    pub fn cameras_for(&self, options: &ObservationOptions) -> Vec<CameraTopics> {
+        if options.cameras.is_empty() {
             self.cameras()
         } else {
             options
@@ -522,7 +613,14 @@ impl McapCapture {
                 .iter()
                 .map(|c| self.complete_camera(c))
                 .collect()
-        };
+        }
+    }
+
+    fn resolve_cameras(
+        &self,
+        options: &ObservationOptions,
+    ) -> Result<Vec<CameraTopics>, CaptureError> {
+        let cams = self.cameras_for(options);
         if cams.is_empty() {
             return Err(self.err_no_camera(
                 "no colour image topic (sensor_msgs/msg/Image, sensor_msgs/msg/CompressedImage, foxglove.RawImage or foxglove.CompressedImage with a colour encoding)".into(),
@@ -551,7 +649,6 @@ impl McapCapture {
         &self,
         options: &ObservationOptions,
         camera_frame: &str,
-        t: u64,
     ) -> Result<String, CaptureError> {
         if let Some(w) = &options.world_frame {
             return Ok(w.clone());
@@ -566,9 +663,35 @@ impl McapCapture {
         }
         Ok(WORLD_FRAME_CANDIDATES
             .iter()
-            .find(|c| self.tf.lookup(c, camera_frame, t).is_some())
+            .find(|c| self.tf.connects(c, camera_frame))
             .map(|c| c.to_string())
-            .unwrap_or_else(|| self.tf.root_of(camera_frame, t)))
+            .unwrap_or_else(|| self.tf.root_of(camera_frame)))
+    }
+
+    /// `target_from_source` at time `t` from the TF tree, as a [`CaptureError`] when it fails.
+    fn transform(
+        &self,
+        target: &str,
+        source: &str,
+        t: u64,
+        options: &ObservationOptions,
+    ) -> Result<Isometry3<f64>, CaptureError> {
+        self.tf
+            .lookup(target, source, t, options.tf_tolerance_s)
+            .map_err(|e| match e {
+                TfError::OutOfRange(gap) => CaptureError::TfOutOfRange {
+                    path: self.path.clone(),
+                    from: source.into(),
+                    to: target.into(),
+                    gap,
+                },
+                _ => CaptureError::NoTransform {
+                    path: self.path.clone(),
+                    from: source.into(),
+                    to: target.into(),
+                    known: self.tf.describe(),
+                },
+            })
     }
 
     fn decode_color(&self, topic: &str, m: &ImagePayload) -> Result<RgbImage, CaptureError> {
@@ -694,14 +817,7 @@ impl McapCapture {
                 depth_msg.stamp_ns(),
                 (dw, dh),
             )?;
-            let color_from_depth = self.tf.lookup(&frame_id, &depth_frame, t).ok_or_else(|| {
-                CaptureError::NoTransform {
-                    path: self.path.clone(),
-                    from: depth_frame.clone(),
-                    to: frame_id.clone(),
-                    known: self.tf.describe(),
-                }
-            })?;
+            let color_from_depth = self.transform(&frame_id, &depth_frame, t, options)?;
             (
                 reproject_depth(&raw_depth, &depth_camera, &camera, &color_from_depth),
                 Registration::Reprojected {
@@ -712,17 +828,9 @@ impl McapCapture {
         };
         let world = match world {
             Some(w) => w.to_string(),
-            None => self.world_frame(options, &frame_id, t)?,
+            None => self.world_frame(options, &frame_id)?,
         };
-        let world_from_camera =
-            self.tf
-                .lookup(&world, &frame_id, t)
-                .ok_or_else(|| CaptureError::NoTransform {
-                    path: self.path.clone(),
-                    from: frame_id.clone(),
-                    to: world.clone(),
-                    known: self.tf.describe(),
-                })?;
+        let world_from_camera = self.transform(&world, &frame_id, t, options)?;
         Ok((
             ObservedCamera {
                 topics: cam.clone(),
@@ -803,4 +911,78 @@ impl McapCapture {
             joint_state,
         })
     }
+}
+
+/// Opens a capture, an MCAP file or a capture folder, as one [`Observation`]: the entry point for
+/// commands that take either.
+///
+/// - A folder (or the path of its `camera.json`) is read with
+///   [`CaptureFolder`](crate::folder::CaptureFolder): one camera named after the folder, the frame
+///   chosen by `options.frame` ([`FrameSelect::First`], [`FrameSelect::Last`] or
+///   [`FrameSelect::Index`] into the folder's frames; folders have no times, so
+///   [`FrameSelect::NearestNs`] is refused), depth registered to colour, the world frame
+///   `options.world_frame` or `world`, stamps 0 and no joint state. Topic options do not apply.
+/// - Anything else is read as an MCAP file with [`McapCapture::read`] and
+///   [`McapCapture::observation`] with `options`.
+pub fn open(
+    path: &std::path::Path,
+    options: &ObservationOptions,
+) -> Result<Observation, CaptureError> {
+    let dir = if path.is_dir() {
+        Some(path)
+    } else if path.file_name().is_some_and(|n| n == "camera.json") {
+        path.parent()
+    } else {
+        None
+    };
+    let Some(dir) = dir else {
+        return McapCapture::read(path)?.observation(options);
+    };
+    let folder = crate::folder::CaptureFolder::open(dir)?;
+    let frames = folder.frames();
+    let index = match options.frame {
+        FrameSelect::First => 0,
+        FrameSelect::Last => frames.len().saturating_sub(1),
+        FrameSelect::Index(i) => i,
+        FrameSelect::NearestNs(t) => {
+            return Err(CaptureError::MissingFrame {
+                dir: dir.to_path_buf(),
+                frame: format!(
+                    "nearest {t} ns (a capture folder has no times: choose a frame by index)"
+                ),
+                available: frames.join(", "),
+            });
+        }
+    };
+    let Some(name) = frames.get(index) else {
+        return Err(CaptureError::MissingFrame {
+            dir: dir.to_path_buf(),
+            frame: format!("number {index} (counting from 0)"),
+            available: frames.join(", "),
+        });
+    };
+    let frame = folder.load(name)?;
+    let camera_name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "camera".into());
+    Ok(Observation {
+        stamp_ns: 0,
+        world_frame: options
+            .world_frame
+            .clone()
+            .unwrap_or_else(|| "world".into()),
+        cameras: vec![ObservedCamera {
+            topics: CameraTopics {
+                name: camera_name,
+                ..CameraTopics::default()
+            },
+            frame_id: String::new(),
+            color_stamp_ns: 0,
+            depth_stamp_ns: 0,
+            registration: Registration::Aligned,
+            frame,
+        }],
+        joint_state: None,
+    })
 }

@@ -152,7 +152,12 @@ fn decode(bytes: &[u8]) -> Result<image::DynamicImage, String> {
 /// Decodes a compressed colour image (JPEG or PNG).
 pub fn compressed_to_rgb(m: &CompressedImageMsg) -> Result<RgbImage, String> {
     let img = decode(&m.data)
-        .map_err(|e| format!("cannot decode `{}` image: {e}", m.format))?
+        .map_err(|e| {
+            format!(
+                "cannot decode `{}` image (copa reads JPEG and PNG): {e}",
+                m.format
+            )
+        })?
         .to_rgb8();
     Ok(RgbImage {
         width: img.width() as usize,

@@ -9,6 +9,10 @@ use copa_capture::images::{RgbImage, read_depth};
 use copa_geom::camera::{PinholeCamera, PlumbBob};
 use nalgebra::{Isometry3, Vector3};
 
+mod common;
+
+use common::pose_gap;
+
 struct TempDir(PathBuf);
 
 impl TempDir {
@@ -71,12 +75,7 @@ fn written_frames_read_back() {
     let g = capture.load("0").expect("load");
     assert_eq!(g.rgb, f.rgb);
     assert_eq!(g.camera, f.camera);
-    assert!(
-        (g.world_from_camera.to_homogeneous() - f.world_from_camera.to_homogeneous())
-            .abs()
-            .max()
-            < 1e-12
-    );
+    assert!(pose_gap(&g.world_from_camera, &f.world_from_camera) < 1e-12);
     for (a, b) in f.depth.iter().zip(&g.depth) {
         assert_eq!(a.is_nan(), b.is_nan());
         if !a.is_nan() {
@@ -85,6 +84,23 @@ fn written_frames_read_back() {
     }
     let err = capture.load("7").expect_err("no such frame");
     assert!(err.to_string().contains("no frame `7`") && err.to_string().contains("frames: 0"));
+    // Colour and depth of a size other than the camera's: the file and both sizes are named.
+    let small =
+        image::ImageBuffer::<image::Luma<u16>, _>::from_raw(4, 3, vec![500u16; 12]).expect("4x3");
+    small.save(tmp.0.join("depth_0.png")).expect("save");
+    let err = capture.load("0").expect_err("small depth").to_string();
+    assert!(
+        err.contains("depth_0.png") && err.contains("image is 4x3, but the camera is 8x6"),
+        "{err}"
+    );
+    image::RgbImage::new(8, 5)
+        .save(tmp.0.join("color_0.png"))
+        .expect("save");
+    let err = capture.load("0").expect_err("short colour").to_string();
+    assert!(
+        err.contains("color_0.png") && err.contains("image is 8x5, but the camera is 8x6"),
+        "{err}"
+    );
 }
 
 fn write_npy(path: &Path, descr: &str, shape: &str, data: &[u8]) {
@@ -229,6 +245,82 @@ fn camera_json_layouts_and_errors() {
                 "world_from_camera": {"translation": [0,0,0], "rotation_xyzw": [0,0,0,1]}}"#
                 .into(),
             &["intrinsics", "fx"],
+        ),
+    ];
+    for (what, text, needles) in cases {
+        let err = camera_json(&tmp, &text).expect_err(what).to_string();
+        for needle in needles {
+            assert!(err.contains(needle), "{what}: {err:?} lacks {needle:?}");
+        }
+    }
+}
+
+#[test]
+fn camera_json_gives_frames_their_own_poses() {
+    let tmp = TempDir::new("per-frame");
+    let intr =
+        r#""intrinsics": {"width": 8, "height": 6, "fx": 10, "fy": 10, "cx": 3.5, "cy": 2.5}"#;
+    let pose =
+        |y: f64| format!(r#"{{"translation": [0.1, {y}, 0.8], "rotation_xyzw": [0, 1, 0, 0]}}"#);
+    // Mixed: frame "a" takes the folder's pose, "b" its own, "c" the gqcnn-style matrix form.
+    let ok = camera_json(
+        &tmp,
+        &format!(
+            r#"{{{intr}, "world_from_camera": {}, "frames": ["a", {{"name": "b", "world_from_camera": {}}},
+                {{"name": "c", "world_from_camera": {{"R_row_major": [[1, 0, 0], [0, -1, 0], [0, 0, -1]], "t": [0, 0, 2]}}}}]}}"#,
+            pose(0.0),
+            pose(0.5)
+        ),
+    )
+    .expect("mixed frames");
+    assert_eq!(ok.frames(), ["a", "b", "c"]);
+    assert_eq!(ok.frame_pose("a"), ok.world_from_camera());
+    assert!((ok.frame_pose("b").translation.vector - Vector3::new(0.1, 0.5, 0.8)).norm() < 1e-12);
+    assert!((ok.frame_pose("c").translation.vector - Vector3::new(0.0, 0.0, 2.0)).norm() < 1e-12);
+    // Every frame posed: the top-level pose may be left out and is the first frame's.
+    let ok = camera_json(
+        &tmp,
+        &format!(
+            r#"{{{intr}, "frames": [{{"name": "0", "world_from_camera": {}}}, {{"name": "1", "world_from_camera": {}}}]}}"#,
+            pose(0.25),
+            pose(0.75)
+        ),
+    )
+    .expect("all posed");
+    assert_eq!(ok.world_from_camera(), ok.frame_pose("0"));
+    assert!((ok.frame_pose("1").translation.vector.y - 0.75).abs() < 1e-12);
+
+    let cases: [(&str, String, &[&str]); 4] = [
+        (
+            "a frame without a pose and no default",
+            format!(
+                r#"{{{intr}, "frames": [{{"name": "0", "world_from_camera": {}}}, "1"]}}"#,
+                pose(0.0)
+            ),
+            &[
+                "field `world_from_camera`",
+                "frame \"1\" has no world_from_camera",
+            ],
+        ),
+        (
+            "no pose anywhere",
+            format!(r#"{{{intr}, "frames": ["0"]}}"#),
+            &["field `world_from_camera`", "missing"],
+        ),
+        (
+            "a bad per-frame pose",
+            format!(
+                r#"{{{intr}, "frames": [{{"name": "0", "world_from_camera": {{"translation": [0, 0, 0], "rotation_xyzw": [0, 0, 0, 3]}}}}]}}"#
+            ),
+            &["frames[0].world_from_camera.rotation_xyzw", "norm"],
+        ),
+        (
+            "a frame listed twice",
+            format!(
+                r#"{{{intr}, "frames": [{{"name": "0", "world_from_camera": {p}}}, {{"name": "0", "world_from_camera": {p}}}]}}"#,
+                p = pose(0.0)
+            ),
+            &["frames[1].name", "listed twice"],
         ),
     ];
     for (what, text, needles) in cases {

@@ -4,28 +4,26 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use copa_capture::convert::{FIRST_STAMP_NS, folder_to_mcap, mcap_to_folder};
 use copa_capture::folder::CameraFrame;
+use copa_capture::folder::CaptureFolder;
 use copa_capture::images::RgbImage;
 use copa_capture::mcap_out::{
     FoxgloveWriteOptions, FoxgloveWriter, Ros2CaptureWriter, Ros2WriteOptions,
 };
-use copa_capture::messages::{CameraInfoMsg, ImageMsg};
-use copa_capture::observation::{CameraTopics, FrameSelect, Registration};
+use copa_capture::messages::{CompressedImageMsg, ImageMsg, TransformMsg};
+use copa_capture::observation::{CameraTopics, FrameSelect, Registration, TfError, TfTree};
 use copa_capture::plan::{Plan, plan_json_schema};
 use copa_capture::{CaptureError, McapCapture, ObservationOptions, cdr};
 use copa_geom::camera::PinholeCamera;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
-fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../fixtures/captures")
-        .join(name)
-}
+mod common;
+
+use common::{fixture, pose_gap, same_depth};
 
 fn tmp(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("mcap-tests");
-    std::fs::create_dir_all(&dir).expect("tmp dir");
-    dir.join(name)
+    common::tmp("mcap-tests", name)
 }
 
 fn synthetic(w: usize, h: usize) -> CameraFrame {
@@ -63,13 +61,6 @@ fn synthetic(w: usize, h: usize) -> CameraFrame {
             UnitQuaternion::from_euler_angles(3.0, 0.1, -0.4),
         ),
     }
-}
-
-fn same_depth(a: &[f32], b: &[f32]) -> bool {
-    a.len() == b.len()
-        && a.iter()
-            .zip(b)
-            .all(|(x, y)| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan()))
 }
 
 #[test]
@@ -196,12 +187,7 @@ fn copa_ros2_writer_round_trips_exactly() {
     assert_eq!(back.rgb, frame.rgb);
     assert!(same_depth(&back.depth, &frame.depth));
     assert_eq!(back.camera, frame.camera);
-    assert!(
-        (back.world_from_camera.to_homogeneous() - frame.world_from_camera.to_homogeneous())
-            .abs()
-            .max()
-            < 1e-12
-    );
+    assert!(pose_gap(&back.world_from_camera, &frame.world_from_camera) < 1e-12);
 }
 
 #[test]
@@ -341,13 +327,26 @@ fn annotated_png_draws_markers_and_masks() {
     assert_eq!(copa_capture::images::read_rgb(&path).expect("reads"), img);
 }
 
-/// Writes an MCAP of raw CDR messages: `(topic, schema, encoding, data)`.
-fn raw_mcap(name: &str, messages: &[(&str, &str, &str, Vec<u8>)]) -> PathBuf {
+/// One message for [`raw_mcap`]: topic, schema, message encoding, data.
+type Raw = (&'static str, &'static str, &'static str, Vec<u8>);
+
+/// Writes an MCAP of raw messages, one channel each, logged 1 ns apart from 1000 ns.
+fn raw_mcap(name: &str, messages: &[Raw]) -> PathBuf {
+    raw_mcap_with_silent(name, messages, &[])
+}
+
+/// [`raw_mcap`], plus channels `(topic, schema)` that carry no message.
+fn raw_mcap_with_silent(name: &str, messages: &[Raw], silent: &[(&str, &str)]) -> PathBuf {
     let path = tmp(name);
     let mut w = mcap::Writer::new(std::io::BufWriter::new(
         std::fs::File::create(&path).expect("file"),
     ))
     .expect("writer");
+    for (topic, schema) in silent {
+        let s = w.add_schema(schema, "ros2msg", b"").expect("schema");
+        w.add_channel(s, topic, "cdr", &BTreeMap::new())
+            .expect("channel");
+    }
     for (i, (topic, schema, enc, data)) in messages.iter().enumerate() {
         let s = w.add_schema(schema, "ros2msg", b"").expect("schema");
         let c = w
@@ -368,10 +367,13 @@ fn raw_mcap(name: &str, messages: &[(&str, &str, &str, Vec<u8>)]) -> PathBuf {
     path
 }
 
-fn image(w: u32, h: u32, enc: &str, bpp: u32, frame: &str) -> Vec<u8> {
+const COLOR: &str = "/c/color/image_raw";
+
+/// A CDR image of constant bytes, stamped 1000 ns, in optical frame `f`.
+fn image(w: u32, h: u32, enc: &str, bpp: u32) -> Vec<u8> {
     cdr::encode_image(&ImageMsg {
         stamp_ns: 1000,
-        frame_id: frame.into(),
+        frame_id: "f".into(),
         width: w,
         height: h,
         encoding: enc.into(),
@@ -381,18 +383,61 @@ fn image(w: u32, h: u32, enc: &str, bpp: u32, frame: &str) -> Vec<u8> {
     })
 }
 
-fn info(w: u32, h: u32, frame: &str) -> Vec<u8> {
-    cdr::encode_camera_info(&copa_capture::mcap_out::camera_info_msg(
-        1000,
-        frame,
-        &PinholeCamera::new(w, h, 5.0, 5.0, 2.0, 2.0).expect("camera"),
-    ))
+/// A colour image on `/c/color/image_raw`.
+fn color(w: u32, h: u32, enc: &str, bpp: u32) -> Raw {
+    (COLOR, "sensor_msgs/msg/Image", "cdr", image(w, h, enc, bpp))
 }
 
+/// A 16-bit depth image registered to the colour camera.
+fn aligned_depth(w: u32, h: u32) -> Raw {
+    (
+        "/c/aligned_depth_to_color/image_raw",
+        "sensor_msgs/msg/Image",
+        "cdr",
+        image(w, h, "16UC1", 2),
+    )
+}
+
+/// The colour camera's calibration.
+fn color_info(w: u32, h: u32) -> Raw {
+    (
+        "/c/color/camera_info",
+        "sensor_msgs/msg/CameraInfo",
+        "cdr",
+        cdr::encode_camera_info(&copa_capture::mcap_out::camera_info_msg(
+            1000,
+            "f",
+            &PinholeCamera::new(w, h, 5.0, 5.0, 2.0, 2.0).expect("camera"),
+        )),
+    )
+}
+
+/// `/tf` with `parent -> f` at `stamp_ns`, translated by `x` along x.
+fn tf(parent: &str, stamp_ns: u64, x: f64) -> Raw {
+    (
+        "/tf",
+        "tf2_msgs/msg/TFMessage",
+        "cdr",
+        cdr::encode_tf_message(&[TransformMsg::from_isometry(
+            stamp_ns,
+            parent,
+            "f",
+            &Isometry3::translation(x, 0.0, 0.0),
+        )]),
+    )
+}
+
+/// The error of reading a file, or of building its observation.
 fn err_of(path: &Path, options: &ObservationOptions) -> String {
     match McapCapture::read(path) {
         Err(e) => e.to_string(),
         Ok(c) => c.observation(options).expect_err("should fail").to_string(),
+    }
+}
+
+fn assert_has(text: &str, needles: &[&str]) {
+    for n in needles {
+        assert!(text.contains(n), "{n:?} missing in: {text}");
     }
 }
 
@@ -408,11 +453,9 @@ fn bad_input_gives_errors_that_say_what_was_found_and_expected() {
     );
     let junk = tmp("junk.mcap");
     std::fs::write(&junk, b"not an mcap file at all").expect("write");
-    assert!(
-        McapCapture::read(&junk)
-            .expect_err("junk")
-            .to_string()
-            .contains("no MCAP magic")
+    assert_has(
+        &McapCapture::read(&junk).expect_err("junk").to_string(),
+        &["no MCAP magic"],
     );
     // Corrupt bytes in the middle: an error or a capture, never a panic.
     for i in (8..good.len() - 8).step_by(97) {
@@ -423,155 +466,221 @@ fn bad_input_gives_errors_that_say_what_was_found_and_expected() {
     }
 
     let o = ObservationOptions::default();
-    let e = err_of(&raw_mcap("empty.mcap", &[]), &o);
-    assert!(
-        e.contains("no colour image topic") && e.contains("no messages"),
-        "{e}"
-    );
-    let e = err_of(
-        &raw_mcap(
-            "enc.mcap",
-            &[("/c", "sensor_msgs/msg/Image", "json", vec![])],
-        ),
-        &o,
-    );
-    assert!(
-        e.contains("message encoding `json`") && e.contains("expected cdr"),
-        "{e}"
-    );
-    let e = err_of(
-        &raw_mcap(
-            "trunc_msg.mcap",
-            &[(
-                "/c/color/image_raw",
-                "sensor_msgs/msg/Image",
-                "cdr",
-                image(4, 4, "rgb8", 3, "f")[..30].to_vec(),
-            )],
-        ),
-        &o,
-    );
-    assert!(
-        e.contains("/c/color/image_raw") && e.contains("truncated"),
-        "{e}"
-    );
-    let e = err_of(
-        &raw_mcap(
-            "noinfo.mcap",
+    let webp = CompressedImageMsg {
+        stamp_ns: 1000,
+        frame_id: "f".into(),
+        format: "webp".into(),
+        data: b"RIFF....WEBP".to_vec(),
+    };
+    let fisheye = {
+        let mut m = copa_capture::mcap_out::camera_info_msg(
+            1000,
+            "f",
+            &PinholeCamera::new(4, 4, 5.0, 5.0, 2.0, 2.0).expect("camera"),
+        );
+        m.distortion_model = "equidistant".into();
+        m.d = vec![0.1, 0.01, 0.0, 0.0];
+        cdr::encode_camera_info(&m)
+    };
+    let cases: [(&str, Vec<Raw>, &[&str]); 9] = [
+        ("empty", vec![], &["no colour image topic", "no messages"]),
+        (
+            "an image topic with only other messages",
+            vec![("/c/color/image_raw", "std_msgs/msg/String", "cdr", vec![])],
             &[
-                (
-                    "/c/color/image_raw",
-                    "sensor_msgs/msg/Image",
-                    "cdr",
-                    image(4, 4, "rgb8", 3, "f"),
-                ),
-                (
-                    "/c/aligned_depth_to_color/image_raw",
-                    "sensor_msgs/msg/Image",
-                    "cdr",
-                    image(4, 4, "16UC1", 2, "f"),
-                ),
+                "no colour image topic",
+                "/c/color/image_raw (std_msgs/msg/String, 1 messages)",
             ],
         ),
-        &o,
-    );
-    assert!(
-        e.contains("no usable camera info") && e.contains("/c/color/camera_info"),
-        "{e}"
-    );
-    let e = err_of(
-        &raw_mcap(
-            "sizes.mcap",
-            &[
-                (
-                    "/c/color/image_raw",
-                    "sensor_msgs/msg/Image",
-                    "cdr",
-                    image(4, 4, "rgb8", 3, "f"),
-                ),
+        (
+            "unknown encoding",
+            vec![(COLOR, "sensor_msgs/msg/Image", "json", vec![])],
+            &["message encoding `json`", "expected cdr"],
+        ),
+        (
+            "truncated message",
+            vec![(
+                COLOR,
+                "sensor_msgs/msg/Image",
+                "cdr",
+                image(4, 4, "rgb8", 3)[..30].to_vec(),
+            )],
+            &[COLOR, "truncated"],
+        ),
+        (
+            "no camera info",
+            vec![color(4, 4, "rgb8", 3), aligned_depth(4, 4)],
+            &["no usable camera info", "/c/color/camera_info"],
+        ),
+        (
+            "colour/depth sizes",
+            vec![
+                color(4, 4, "rgb8", 3),
+                color_info(4, 4),
+                aligned_depth(6, 4),
+            ],
+            &["is 4x4, but registered depth", "6x4"],
+        ),
+        (
+            "pixel format",
+            vec![color(4, 4, "yuv422", 2)],
+            &["yuv422", "rgb8"],
+        ),
+        (
+            "compression format",
+            vec![(
+                "/c/color/image_raw/compressed",
+                "sensor_msgs/msg/CompressedImage",
+                "cdr",
+                cdr::encode_compressed_image(&webp),
+            )],
+            &["cannot decode `webp` image", "copa reads JPEG and PNG"],
+        ),
+        (
+            "distortion model",
+            vec![
+                color(4, 4, "rgb8", 3),
                 (
                     "/c/color/camera_info",
                     "sensor_msgs/msg/CameraInfo",
                     "cdr",
-                    info(4, 4, "f"),
+                    fisheye,
                 ),
-                (
-                    "/c/aligned_depth_to_color/image_raw",
-                    "sensor_msgs/msg/Image",
-                    "cdr",
-                    image(6, 4, "16UC1", 2, "f"),
-                ),
+                aligned_depth(4, 4),
             ],
+            &["distortion model `equidistant`", "copa reads plumb_bob"],
         ),
-        &o,
+    ];
+    for (i, (what, messages, needles)) in cases.into_iter().enumerate() {
+        let e = err_of(&raw_mcap(&format!("bad{i}.mcap"), &messages), &o);
+        for n in needles {
+            assert!(e.contains(n), "{what}: {n:?} missing in: {e}");
+        }
+    }
+    let camera = || {
+        vec![
+            color(4, 4, "rgb8", 3),
+            color_info(4, 4),
+            aligned_depth(4, 4),
+        ]
+    };
+    let no_tf = raw_mcap("notf.mcap", &camera());
+    let in_base = ObservationOptions {
+        world_frame: Some("panda_link0".into()),
+        ..Default::default()
+    };
+    assert_has(
+        &err_of(&no_tf, &in_base),
+        &["no transform from `f` to `panda_link0`", "no TF messages"],
     );
-    assert!(
-        e.contains("is 4x4, but registered depth") && e.contains("6x4"),
-        "{e}"
-    );
-    let e = err_of(
-        &raw_mcap(
-            "yuv.mcap",
-            &[(
-                "/c/color/image_raw",
-                "sensor_msgs/msg/Image",
-                "cdr",
-                image(4, 4, "yuv422", 2, "f"),
-            )],
-        ),
-        &o,
-    );
-    assert!(e.contains("yuv422") && e.contains("rgb8"), "{e}");
-    let no_tf = raw_mcap(
-        "notf.mcap",
+    // Without a world frame named, and no TF at all: what was looked for is listed.
+    assert_has(
+        &err_of(&no_tf, &o),
         &[
-            (
-                "/c/color/image_raw",
-                "sensor_msgs/msg/Image",
-                "cdr",
-                image(4, 4, "rgb8", 3, "f"),
-            ),
-            (
-                "/c/color/camera_info",
-                "sensor_msgs/msg/CameraInfo",
-                "cdr",
-                info(4, 4, "f"),
-            ),
+            "no transform from `f` to `a world frame (panda_link0, base_link",
+            "no TF messages",
+        ],
+    );
+    // TF that never reaches the world frame named.
+    let elsewhere = raw_mcap(
+        "elsewhere.mcap",
+        &[camera(), vec![tf("map", 1000, 0.0)]].concat(),
+    );
+    assert_has(
+        &err_of(&elsewhere, &in_base),
+        &["no transform from `f` to `panda_link0`", "map -> f"],
+    );
+    // A dynamic TF edge sampled 2 s after the image only.
+    let late = raw_mcap(
+        "late.mcap",
+        &[camera(), vec![tf("world", 2_000_001_000, 0.0)]].concat(),
+    );
+    assert_has(
+        &err_of(&late, &o),
+        &[
+            "no transform from `f` to `world` at 1000 ns",
+            "the edge `world` -> `f` is sampled from 2000001000 to 2000001000 ns, 2.000 s away",
+            "tolerance of 0.1 s",
+        ],
+    );
+    assert_has(
+        &err_of(
+            &no_tf,
+            &ObservationOptions {
+                cameras: vec![CameraTopics {
+                    color: "/nope".into(),
+                    ..Default::default()
+                }],
+                ..Default::default()
+            },
+        ),
+        &[
+            "`/nope` is absent",
+            "/c/color/image_raw (sensor_msgs/msg/Image, 1 messages)",
+        ],
+    );
+    // Channels without messages: listed with a count of 0, and named as what is missing.
+    let silent = raw_mcap_with_silent(
+        "silent.mcap",
+        &[],
+        &[
+            (COLOR, "sensor_msgs/msg/Image"),
+            ("/c/color/camera_info", "sensor_msgs/msg/CameraInfo"),
+        ],
+    );
+    let capture = McapCapture::read(&silent).expect("reads");
+    assert_eq!(capture.topics().len(), 2);
+    assert_eq!(capture.time_span(), None);
+    assert_has(
+        &err_of(&silent, &o),
+        &[
+            "no colour image topic",
+            "/c/color/image_raw (sensor_msgs/msg/Image, 0 messages)",
+        ],
+    );
+    let named = ObservationOptions {
+        cameras: vec![CameraTopics {
+            color: COLOR.into(),
+            ..Default::default()
+        }],
+        ..Default::default()
+    };
+    assert_has(
+        &err_of(&silent, &named),
+        &["`/c/color/image_raw` is absent or has no image messages"],
+    );
+    // An empty depth topic: found, but nothing near the colour frame.
+    let empty_depth = raw_mcap(
+        "empty_depth.mcap",
+        &[
+            color(4, 4, "rgb8", 3),
+            color_info(4, 4),
             (
                 "/c/aligned_depth_to_color/image_raw",
                 "sensor_msgs/msg/Image",
                 "cdr",
-                image(4, 4, "16UC1", 2, "f"),
+                image(4, 4, "16UC1", 2),
             ),
         ],
     );
     let e = err_of(
-        &no_tf,
-        &ObservationOptions {
-            world_frame: Some("panda_link0".into()),
-            ..Default::default()
-        },
-    );
-    assert!(
-        e.contains("no transform from `f` to `panda_link0`") && e.contains("no TF messages"),
-        "{e}"
-    );
-    let e = err_of(
-        &no_tf,
+        &empty_depth,
         &ObservationOptions {
             cameras: vec![CameraTopics {
-                color: "/nope".into(),
+                color: COLOR.into(),
+                depth: Some("/c/depth/none".into()),
                 ..Default::default()
             }],
             ..Default::default()
         },
     );
-    assert!(
-        e.contains("`/nope` is absent")
-            && e.contains("/c/color/image_raw (sensor_msgs/msg/Image, 1 messages)"),
-        "{e}"
+    assert_has(
+        &e,
+        &[
+            "topic `/c/depth/none`: no message within 0.05 s",
+            "inf s away",
+        ],
     );
-    let _unused: Option<CameraInfoMsg> = None;
 }
 
 #[test]
@@ -623,4 +732,242 @@ fn a_chunk_claiming_a_huge_size_is_refused_before_allocating() {
             .contains("claims 1125899906842624 uncompressed bytes"),
         "{e}"
     );
+}
+
+fn tree(samples: &[(u64, Isometry3<f64>)]) -> TfTree {
+    let mut tree = TfTree::default();
+    // world -> base is static; base -> cam moves.
+    tree.insert(
+        TransformMsg::from_isometry(0, "world", "base", &Isometry3::translation(0.0, 0.0, 1.0)),
+        true,
+    );
+    for (t, pose) in samples {
+        tree.insert(TransformMsg::from_isometry(*t, "base", "cam", pose), false);
+    }
+    tree.finish();
+    tree
+}
+
+#[test]
+fn tf_lookups_interpolate_between_samples_and_clamp_within_the_tolerance() {
+    let s = 1_000_000_000u64;
+    let a = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.0), UnitQuaternion::identity());
+    let b = Isometry3::from_parts(
+        Translation3::new(1.0, 2.0, 0.0),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2),
+    );
+    // Samples out of order: finish() sorts them.
+    let tf = tree(&[(3 * s, b), (2 * s, a)]);
+    let at = |t: u64| tf.lookup("world", "cam", t, 0.1);
+    // A quarter of the way: translation linear, rotation a quarter of 90 degrees about z.
+    let q = at(2 * s + s / 4).expect("inside the span");
+    assert!((q.translation.vector - Vector3::new(0.25, 0.5, 1.0)).norm() < 1e-12);
+    let angle = q.rotation.angle_to(&UnitQuaternion::identity());
+    assert!(
+        (angle - std::f64::consts::FRAC_PI_8).abs() < 1e-12,
+        "{angle}"
+    );
+    assert!((q.rotation.axis().expect("axis").into_inner() - Vector3::z()).norm() < 1e-12);
+    // On the samples exactly.
+    assert!(
+        pose_gap(
+            &at(3 * s).expect("last"),
+            &(Isometry3::translation(0.0, 0.0, 1.0) * b)
+        ) < 1e-12
+    );
+    // Within 0.1 s outside the span: the nearest sample.
+    let early = at(2 * s - 50_000_000).expect("50 ms early");
+    assert!(pose_gap(&early, &Isometry3::translation(0.0, 0.0, 1.0)) < 1e-12);
+    let late = at(3 * s + 100_000_000).expect("100 ms late");
+    assert!(pose_gap(&late, &(Isometry3::translation(0.0, 0.0, 1.0) * b)) < 1e-12);
+    // Farther: an error naming the edge, its span and the gap.
+    match at(3 * s + 500_000_000) {
+        Err(TfError::OutOfRange(gap)) => {
+            assert_eq!((gap.parent.as_str(), gap.child.as_str()), ("base", "cam"));
+            assert_eq!((gap.first_ns, gap.last_ns), (2 * s, 3 * s));
+            assert!((gap.gap_s - 0.5).abs() < 1e-9, "{}", gap.gap_s);
+            assert_eq!(gap.tolerance_s, 0.1);
+        }
+        other => panic!("expected OutOfRange, got {other:?}"),
+    }
+    // The static edge alone holds at any time; the inverse direction works too.
+    let base = tf.lookup("base", "world", 99 * s, 0.0).expect("static");
+    assert!(pose_gap(&base, &Isometry3::translation(0.0, 0.0, -1.0)) < 1e-12);
+    assert_eq!(
+        tf.lookup("world", "moon", 0, 1.0),
+        Err(TfError::NotConnected)
+    );
+    // Slerp takes the short way even when the stored quaternions have opposite signs.
+    let flipped = Isometry3::from_parts(
+        Translation3::new(0.0, 0.0, 0.0),
+        UnitQuaternion::new_unchecked(
+            -UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.2).into_inner(),
+        ),
+    );
+    let tf = tree(&[(0, a), (s, flipped)]);
+    let mid = tf.lookup("base", "cam", s / 2, 0.0).expect("mid");
+    assert!(
+        (mid.rotation.angle() - 0.1).abs() < 1e-12,
+        "{}",
+        mid.rotation.angle()
+    );
+}
+
+/// Three frames of one camera that moves along y and turns about z.
+fn moving_frames() -> Vec<CameraFrame> {
+    (0..3)
+        .map(|i| {
+            let mut f = synthetic(12, 9);
+            f.name = i.to_string();
+            f.rgb
+                .data
+                .iter_mut()
+                .for_each(|b| *b = b.wrapping_add(40 * i as u8));
+            f.world_from_camera = Isometry3::from_parts(
+                Translation3::new(0.3, -0.1 + 0.05 * i as f64, 0.9),
+                UnitQuaternion::from_euler_angles(3.0, 0.1, -0.4 + 0.2 * i as f64),
+            );
+            f
+        })
+        .collect()
+}
+
+#[test]
+fn a_moving_camera_keeps_every_pose_from_mcap_to_folder_and_back() {
+    let frames = moving_frames();
+    let first = tmp("moving.mcap");
+    let mut w = Ros2CaptureWriter::create(&first, Ros2WriteOptions::default()).expect("create");
+    for (i, f) in frames.iter().enumerate() {
+        w.write_frame("camera", FIRST_STAMP_NS + i as u64 * 100_000_000, f)
+            .expect("write");
+    }
+    w.finish().expect("finish");
+    let dir = tmp("moving-folder");
+    std::fs::remove_dir_all(&dir).ok();
+    let capture = McapCapture::read(&first).expect("read");
+    let written =
+        mcap_to_folder(&capture, &dir, &ObservationOptions::default(), None).expect("to folder");
+    assert_eq!(written, vec![(dir.clone(), 3)]);
+    // camera.json lists each frame with its own pose.
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("camera.json")).expect("json"))
+            .expect("parses");
+    assert_eq!(json["frames"][2]["name"], "2");
+    assert!(json["frames"][2]["world_from_camera"]["rotation_xyzw"].is_array());
+    let folder = CaptureFolder::open(&dir).expect("opens");
+    assert_eq!(folder.frames(), ["0", "1", "2"]);
+    for (i, f) in frames.iter().enumerate() {
+        let name = i.to_string();
+        assert!(
+            pose_gap(folder.frame_pose(&name), &f.world_from_camera) < 1e-12,
+            "frame {i}"
+        );
+        let loaded = folder.load(&name).expect("load");
+        assert_eq!(loaded.rgb, f.rgb);
+        assert!(pose_gap(&loaded.world_from_camera, &f.world_from_camera) < 1e-12);
+    }
+    // And back to an MCAP: each frame's TF carries its own pose.
+    let second = tmp("moving-again.mcap");
+    assert_eq!(
+        folder_to_mcap(&folder, &second, Ros2WriteOptions::default(), None).expect("to mcap"),
+        3
+    );
+    let again = McapCapture::read(&second).expect("read");
+    for (i, f) in frames.iter().enumerate() {
+        let obs = again
+            .observation(&ObservationOptions {
+                frame: FrameSelect::Index(i),
+                ..Default::default()
+            })
+            .expect("observation");
+        let cam = &obs.cameras[0].frame;
+        assert_eq!(cam.rgb, f.rgb, "frame {i}");
+        assert!(same_depth(&cam.depth, &mcap_depth(&dir, i)), "frame {i}");
+        assert!(
+            pose_gap(&cam.world_from_camera, &f.world_from_camera) < 1e-12,
+            "frame {i}"
+        );
+    }
+    // A folder whose frames share one pose still writes the single-pose form.
+    let still = tmp("still.mcap");
+    let mut w = Ros2CaptureWriter::create(&still, Ros2WriteOptions::default()).expect("create");
+    for i in 0..2u64 {
+        w.write_frame("camera", FIRST_STAMP_NS + i, &frames[0])
+            .expect("write");
+    }
+    w.finish().expect("finish");
+    let still_dir = tmp("still-folder");
+    std::fs::remove_dir_all(&still_dir).ok();
+    mcap_to_folder(
+        &McapCapture::read(&still).expect("read"),
+        &still_dir,
+        &ObservationOptions::default(),
+        None,
+    )
+    .expect("to folder");
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(still_dir.join("camera.json")).expect("json"),
+    )
+    .expect("parses");
+    assert_eq!(json["frames"], serde_json::json!(["0", "1"]));
+}
+
+/// The depth a converted folder holds for a frame.
+fn mcap_depth(dir: &Path, i: usize) -> Vec<f32> {
+    copa_capture::images::read_depth(&dir.join(format!("depth_{i}.npy")), 0.001)
+        .expect("depth")
+        .2
+}
+
+#[test]
+fn open_takes_a_folder_or_an_mcap_file() {
+    let options = ObservationOptions::default();
+    let from_folder = copa_capture::open(&fixture("tabletop"), &options).expect("folder");
+    assert_eq!(from_folder.cameras.len(), 1);
+    assert_eq!(from_folder.world_frame, "world");
+    assert_eq!(from_folder.cameras[0].topics.name, "tabletop");
+    let direct = CaptureFolder::open(&fixture("tabletop")).expect("folder");
+    let frame = direct.load(&direct.frames()[0]).expect("frame");
+    assert_eq!(from_folder.cameras[0].frame.rgb, frame.rgb);
+    assert!(same_depth(
+        &from_folder.cameras[0].frame.depth,
+        &frame.depth
+    ));
+    let via_json =
+        copa_capture::open(&fixture("tabletop/camera.json"), &options).expect("camera.json");
+    assert_eq!(via_json.cameras[0].frame.rgb, frame.rgb);
+    // An MCAP file goes through the MCAP reader with the same options.
+    let from_mcap = copa_capture::open(
+        &fixture("ros2_copa.mcap"),
+        &ObservationOptions {
+            frame: FrameSelect::Last,
+            ..Default::default()
+        },
+    )
+    .expect("mcap");
+    assert_eq!(&from_mcap.cameras[0].frame.rgb.data[3..6], &[16, 0, 199]);
+    // Folder frames by index; no times.
+    let e = copa_capture::open(
+        &fixture("tabletop"),
+        &ObservationOptions {
+            frame: FrameSelect::Index(5),
+            ..Default::default()
+        },
+    )
+    .expect_err("no frame 5");
+    assert_has(
+        &e.to_string(),
+        &["no frame `number 5 (counting from 0)`", "frames: 0"],
+    );
+    let e = copa_capture::open(
+        &fixture("tabletop"),
+        &ObservationOptions {
+            frame: FrameSelect::NearestNs(7),
+            ..Default::default()
+        },
+    )
+    .expect_err("no times");
+    assert_has(&e.to_string(), &["has no times"]);
+    let e = copa_capture::open(&fixture("nothing-here.mcap"), &options).expect_err("absent");
+    assert!(matches!(e, CaptureError::Io { .. }), "{e}");
 }

@@ -9,6 +9,10 @@ use copa_capture::folder::CaptureFolder;
 use copa_capture::mcap_out::Ros2WriteOptions;
 use copa_capture::observation::{FrameSelect, ObservationOptions};
 
+mod common;
+
+use common::{pose_gap, same_depth as same};
+
 fn shared(test: &str) -> Option<PathBuf> {
     let dir = std::env::var_os("COPA_SHARED_DIR")
         .map(PathBuf::from)
@@ -20,13 +24,6 @@ fn shared(test: &str) -> Option<PathBuf> {
         println!("SKIP {test}: {} is absent", capture.display());
         None
     }
-}
-
-fn same(a: &[f32], b: &[f32]) -> bool {
-    a.len() == b.len()
-        && a.iter()
-            .zip(b)
-            .all(|(x, y)| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan()))
 }
 
 #[test]
@@ -47,10 +44,7 @@ fn gqcnn_frames_survive_mcap_and_back() {
     assert_eq!(written, vec![(back_dir.clone(), 5)]);
     let back = CaptureFolder::open(&back_dir).expect("opens");
     assert_eq!(back.camera(), folder.camera());
-    let pose_error = (back.world_from_camera().to_homogeneous()
-        - folder.world_from_camera().to_homogeneous())
-    .abs()
-    .max();
+    let pose_error = pose_gap(back.world_from_camera(), folder.world_from_camera());
     assert!(pose_error < 1e-12, "pose moved by {pose_error}");
     for (i, name) in folder.frames().iter().enumerate() {
         let original = folder.load(name).expect("original");

@@ -267,8 +267,14 @@ pub fn estimate_normals(
     Ok(out)
 }
 
-/// The smallest-eigenvalue eigenvector of the scatter of `points` and the surface variation.
-fn pca_normal(points: &[Vector3<f64>]) -> Option<(Vector3<f64>, f64)> {
+/// A plane normal by principal component analysis: the eigenvector of the smallest eigenvalue of
+/// the scatter of `points`, with the surface variation `lambda_min / (sum of eigenvalues)` (0 on a
+/// plane, up to 1/3 for isotropic scatter).
+///
+/// The normal has unit length and no chosen sign (turn it toward a viewpoint as needed). Pass at
+/// least three finite points; `None` when the eigenvector cannot be computed (for example from
+/// non-finite input).
+pub fn pca_normal(points: &[Vector3<f64>]) -> Option<(Vector3<f64>, f64)> {
     let n = points.len() as f64;
     let mean = points.iter().sum::<Vector3<f64>>() / n;
     let mut cov = Matrix3::zeros();

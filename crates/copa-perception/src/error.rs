@@ -77,6 +77,18 @@ pub enum PerceptionError {
     /// A capture file could not be read.
     #[error(transparent)]
     Capture(#[from] copa_capture::CaptureError),
+    /// A robot description or collision-sphere file could not be read, or joint values do not fit
+    /// the robot.
+    #[error(transparent)]
+    Robot(#[from] copa_robot::RobotError),
+    /// A robot model and its collision spheres or joint state do not fit together.
+    #[error("robot {robot}: {message}")]
+    Arm {
+        /// The robot's name.
+        robot: String,
+        /// What does not fit (the link or joint named).
+        message: String,
+    },
 }
 
 /// Checks that a setting is finite and strictly positive.

@@ -5,15 +5,18 @@
 //! learned models (SAM masks, GraspNet grasps) can be imported instead.
 //!
 //! - [`segment`]: the [`Segmenter`](segment::Segmenter) trait; [`ObjectSegmenter`](segment::ObjectSegmenter)
-//!   (RANSAC table, Euclidean clustering on the pixel grid, colour split) and
-//!   [`PartSegmenter`](segment::PartSegmenter) (locally-convex merging of grid cells).
+//!   (RANSAC table, Euclidean clustering on the pixel grid, colour split; only clusters enclosed
+//!   by the table and standing on it, or resting on an object that does, are objects) and
+//!   [`PartSegmenter`](segment::PartSegmenter) (locally-convex merging of grid cells, then a cut
+//!   across the main axis of elongated objects whose thickness changes along it).
 //! - [`import`]: label images, folders of binary masks, COCO RLE JSON as SAM writes it.
 //! - [`som`]: numbered marks (largest mask = 1), tinted and outlined, numbers at the deepest point;
 //!   the crop with margin of the fine stage and its mapping back; part-element annotation.
 //! - [`grasp`]: the [`GraspProposer`](grasp::GraspProposer) trait, the
 //!   [`AntipodalSampler`](grasp::AntipodalSampler) for the Panda hand, GraspNet `.npy` import,
 //!   filtering by part mask with the dilate-and-retry rule.
-//! - [`arm`]: pixels covered by the robot's collision spheres; dropping segments that are mostly arm.
+//! - [`arm`]: [`ArmModel`](arm::ArmModel) places copa-robot's collision spheres at a joint state;
+//!   the pixels they cover in a camera; dropping segments that are mostly arm.
 //!
 //! ## Conventions
 //! - SI units: metres, radians. Clouds and grasps are in the world (robot base) frame, z up.

@@ -3,12 +3,17 @@
 //! Both segmenters work on the organised cloud, so neighbourhoods are pixel neighbourhoods and no
 //! spatial index is needed:
 //! - [`ObjectSegmenter`]: RANSAC table plane, then region growing over the pixels above it (two
-//!   neighbouring pixels join when their 3D points are closer than a tolerance), then, optionally, a
-//!   colour split of clusters that hold two differently coloured objects touching each other.
+//!   neighbouring pixels join when their 3D points are closer than a tolerance). A cluster is an
+//!   object on the table when the table encloses it in the image (it does not reach the image
+//!   border through pixels that are not table) and it comes down to the table or rests on an
+//!   object that does; this leaves out a robot's grippers reaching into view and clutter beyond
+//!   the table's edge. Then, optionally, a colour split of clusters that hold two differently
+//!   coloured objects touching each other.
 //! - [`PartSegmenter`]: an object mask is cut into cells of a few pixels (a grid of supervoxels); each
 //!   cell gets a centroid and a normal, neighbouring cells are merged unless the edge between them is
 //!   concave (locally-convex connected patches), so a hammer's handle and head come apart where the
-//!   handle meets the head.
+//!   handle meets the head. An elongated object that stays in one piece is then cut across its
+//!   main axis where its width or height changes ([`AxisSplit`]): a flashlight's body and head.
 
 // Grid code indexes several parallel arrays by cell or pixel; index loops read best there.
 #![allow(clippy::needless_range_loop)]
@@ -18,7 +23,7 @@ use std::collections::VecDeque;
 use copa_geom::cloud::OrganizedCloud;
 use copa_geom::fit::{Plane, RansacSettings, ransac_plane};
 use copa_geom::mask::Mask;
-use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
+use nalgebra::{Point3, Vector3};
 use serde::Serialize;
 
 use crate::PerceptionError;
@@ -117,9 +122,20 @@ pub struct ObjectSettings {
     /// Clusters with fewer pixels are dropped.
     pub min_pixels: usize,
     /// Clusters that do not come down to the table are not objects on it (a robot's gripper
-    /// hovering above it, things beyond its edge): a cluster is dropped when the 2nd percentile of
-    /// its heights above the table exceeds this (metres).
+    /// hovering above it): a cluster is dropped when the 2nd percentile of its heights above the
+    /// table exceeds this (metres), unless it rests on a cluster that does come down (an object on
+    /// another, see `min_resting_pixels`).
     pub max_base_height: f64,
+    /// A cluster rests on another that stands on the table when at least this many of its pixels
+    /// lie within `4 * (reach + 1)` pixels of the other's, and the other's top (98th percentile
+    /// of its heights) reaches this one's base (2nd percentile) within `max_base_height`.
+    pub min_resting_pixels: usize,
+    /// Objects on a table are enclosed by it in the image. Flooding from the image border through
+    /// every pixel that is not table (within the RANSAC threshold of the plane), a cluster is
+    /// dropped when less than this fraction of its pixels is out of the flood's reach: a robot's
+    /// gripper reaching into view, things beyond the table's edge, objects cut by the image
+    /// border (0 = no test).
+    pub min_enclosed_fraction: f64,
     /// Split a cluster by colour when it holds two large regions of different chromaticity.
     pub colour_split: bool,
     /// Largest chromaticity difference (`rgb / (r + g + b)`, Euclidean) inside one colour region.
@@ -128,6 +144,11 @@ pub struct ObjectSettings {
     pub colour_min_fraction: f64,
     /// Side of the square closing applied to each mask to fill holes of missing depth (0 = none).
     pub close: usize,
+    /// Pixels whose distance from the camera differs from a neighbour's (8-neighbourhood) by more
+    /// than this (metres) sit on a depth edge; they are not clustered (0 = keep them). Depth
+    /// sensors return mixed readings between the two sides of an edge ("flying pixels") that would
+    /// otherwise chain a hovering object down to the table.
+    pub max_range_jump: f64,
 }
 
 impl Default for ObjectSettings {
@@ -141,10 +162,13 @@ impl Default for ObjectSettings {
             reach: 2,
             min_pixels: 150,
             max_base_height: 0.03,
+            min_resting_pixels: 20,
+            min_enclosed_fraction: 0.5,
             colour_split: true,
             colour_tolerance: 0.06,
             colour_min_fraction: 0.15,
             close: 3,
+            max_range_jump: 0.0,
         }
     }
 }
@@ -169,6 +193,21 @@ impl ObjectSettings {
                 value: self.reach as f64,
                 why: "must be 1..=8 pixels".into(),
             });
+        }
+        for (what, value) in [
+            ("ObjectSettings::max_range_jump", self.max_range_jump),
+            (
+                "ObjectSettings::min_enclosed_fraction",
+                self.min_enclosed_fraction,
+            ),
+        ] {
+            if !(value.is_finite() && value >= 0.0) || (what.ends_with("fraction") && value > 1.0) {
+                return Err(PerceptionError::InvalidParameter {
+                    what: what.into(),
+                    value,
+                    why: "must be finite and not negative (a fraction at most 1)".into(),
+                });
+            }
         }
         if !(0.0..=0.5).contains(&self.colour_min_fraction) {
             return Err(PerceptionError::InvalidParameter {
@@ -251,9 +290,14 @@ impl ObjectSegmenter {
             Err(e) => return Err(e.into()),
         };
         let plane = fit.plane.oriented_towards(&input.viewpoint);
+        // Heights above the plane (NaN without a reading or outside the region).
+        let (normal, offset) = (plane.normal.into_inner(), plane.d);
+        let heights: Vec<f64> = usable
+            .iter()
+            .map(|p| normal.dot(&p.coords) + offset)
+            .collect();
         let (mut inliers, mut ss) = (0usize, 0.0);
-        for p in &usable {
-            let d = plane.signed_distance(p);
+        for &d in &heights {
             if d.abs() <= s.ransac.threshold {
                 inliers += 1;
                 ss += d * d;
@@ -268,13 +312,21 @@ impl ObjectSegmenter {
                 0.0
             },
         };
-        let candidate: Vec<bool> = usable
+        let above: Vec<bool> = heights
             .iter()
-            .map(|p| {
-                let d = plane.signed_distance(p);
-                d.is_finite() && d > s.min_height && d < s.max_height
-            })
+            .map(|&d| d > s.min_height && d < s.max_height)
             .collect();
+        let mut candidate = above.clone();
+        if s.max_range_jump > 0.0 {
+            drop_range_jumps(
+                w,
+                h,
+                &usable,
+                &input.viewpoint,
+                s.max_range_jump,
+                &mut candidate,
+            );
+        }
         let (labels, count) = grow_regions(w, h, &candidate, s.reach, |a, b| {
             (points[a] - points[b]).norm_squared() < s.cluster_tolerance * s.cluster_tolerance
         });
@@ -284,20 +336,56 @@ impl ObjectSegmenter {
                 clusters[l].push(i);
             }
         }
-        let standing = |c: &Vec<usize>| {
-            let mut hs: Vec<f64> = c
-                .iter()
-                .map(|&i| plane.signed_distance(&points[i]))
-                .collect();
-            let k = hs.len() / 50;
-            hs.select_nth_unstable_by(k, f64::total_cmp);
-            hs[k] <= s.max_base_height
-        };
-        let mut regions = Vec::new();
-        for cluster in clusters
+        let clusters: Vec<Vec<usize>> = clusters
             .into_iter()
-            .filter(|c| c.len() >= s.min_pixels && standing(c))
-        {
+            .filter(|c| c.len() >= s.min_pixels)
+            .collect();
+        let keep = self.on_the_table(input, &heights, &clusters);
+        let mut clusters: Vec<Vec<usize>> = clusters
+            .into_iter()
+            .zip(keep)
+            .filter_map(|(c, k)| k.then_some(c))
+            .collect();
+        // The objects take back their pixels on depth edges (their outlines), where those join
+        // them within the cluster tolerance.
+        let (reclaimed, _) = if s.max_range_jump <= 0.0 {
+            (Vec::new(), ())
+        } else {
+            let mut owner = vec![usize::MAX; w * h];
+            let mut queue = VecDeque::new();
+            for (k, c) in clusters.iter().enumerate() {
+                for &i in c {
+                    owner[i] = k;
+                    queue.push_back(i);
+                }
+            }
+            let r = s.reach as i64;
+            let tol2 = s.cluster_tolerance * s.cluster_tolerance;
+            while let Some(i) = queue.pop_front() {
+                let (u, v) = ((i % w) as i64, (i / w) as i64);
+                for nv in (v - r).max(0)..=(v + r).min(h as i64 - 1) {
+                    for nu in (u - r).max(0)..=(u + r).min(w as i64 - 1) {
+                        let j = nv as usize * w + nu as usize;
+                        if above[j]
+                            && !candidate[j]
+                            && owner[j] == usize::MAX
+                            && (points[i] - points[j]).norm_squared() < tol2
+                        {
+                            owner[j] = owner[i];
+                            queue.push_back(j);
+                        }
+                    }
+                }
+            }
+            (owner, ())
+        };
+        for (i, &o) in reclaimed.iter().enumerate() {
+            if o != usize::MAX && !candidate[i] {
+                clusters[o].push(i);
+            }
+        }
+        let mut regions = Vec::new();
+        for cluster in clusters {
             if s.colour_split {
                 regions.extend(colour_split(w, h, input.rgb, &cluster, s));
             } else {
@@ -333,9 +421,168 @@ impl ObjectSegmenter {
     }
 }
 
+impl ObjectSegmenter {
+    /// Which clusters are objects on the table (see [`ObjectSettings::min_enclosed_fraction`] and
+    /// [`ObjectSettings::max_base_height`]).
+    fn on_the_table(
+        &self,
+        input: &SceneInput<'_>,
+        heights: &[f64],
+        clusters: &[Vec<usize>],
+    ) -> Vec<bool> {
+        let s = &self.settings;
+        let cloud = input.cloud;
+        let (w, h) = (cloud.width(), cloud.height());
+        // Enclosure: flood from the image border through everything that is not table; pixels
+        // outside the region count as table.
+        let enclosed: Option<Vec<bool>> = (s.min_enclosed_fraction > 0.0).then(|| {
+            let open: Vec<bool> = (0..w * h)
+                .map(|i| {
+                    let d = heights[i].abs();
+                    input.in_region(i) && (d.is_nan() || d > s.ransac.threshold)
+                })
+                .collect();
+            let mut outside = vec![false; w * h];
+            let mut queue = VecDeque::new();
+            for i in (0..w)
+                .chain((h - 1) * w..h * w)
+                .chain((0..h).flat_map(|v| [v * w, v * w + w - 1]))
+            {
+                if open[i] && !outside[i] {
+                    outside[i] = true;
+                    queue.push_back(i);
+                }
+            }
+            while let Some(i) = queue.pop_front() {
+                let (u, v) = (i % w, i / w);
+                let mut visit = |j: usize| {
+                    if open[j] && !outside[j] {
+                        outside[j] = true;
+                        queue.push_back(j);
+                    }
+                };
+                if u > 0 {
+                    visit(i - 1);
+                }
+                if u + 1 < w {
+                    visit(i + 1);
+                }
+                if v > 0 {
+                    visit(i - w);
+                }
+                if v + 1 < h {
+                    visit(i + w);
+                }
+            }
+            outside.iter().map(|o| !o).collect()
+        });
+        let mut keep: Vec<bool> = clusters
+            .iter()
+            .map(|c| {
+                enclosed.as_ref().is_none_or(|e| {
+                    c.iter().filter(|&&i| e[i]).count() as f64
+                        >= s.min_enclosed_fraction * c.len() as f64
+                })
+            })
+            .collect();
+        // Standing on the table: the 2nd percentile of the heights is near it.
+        let (base, top): (Vec<f64>, Vec<f64>) = clusters
+            .iter()
+            .map(|c| {
+                let mut hs: Vec<f64> = c.iter().map(|&i| heights[i]).collect();
+                let n = hs.len() - 1;
+                let low = *hs.select_nth_unstable_by(n / 50, f64::total_cmp).1;
+                let high = *hs.select_nth_unstable_by(n - n / 50, f64::total_cmp).1;
+                (low, high)
+            })
+            .unzip();
+        let mut standing: Vec<bool> = base.iter().map(|b| *b <= s.max_base_height).collect();
+        // Resting on a standing object: enough pixels next to its pixels in the image, and that
+        // object reaching up to this one's base; repeated until nothing changes.
+        let mut owner = vec![usize::MAX; w * h];
+        for (k, c) in clusters.iter().enumerate() {
+            for &i in c {
+                owner[i] = k;
+            }
+        }
+        let r = 2 * (s.reach + 1) as i64;
+        loop {
+            let mut changed = false;
+            for (k, c) in clusters.iter().enumerate() {
+                if standing[k] || !keep[k] {
+                    continue;
+                }
+                let holds = |o: usize| {
+                    o != usize::MAX
+                        && o != k
+                        && standing[o]
+                        && keep[o]
+                        && top[o] >= base[k] - s.max_base_height
+                };
+                let mut touching = 0;
+                'pixels: for &i in c {
+                    let (u, v) = ((i % w) as i64, (i / w) as i64);
+                    for nv in (v - r).max(0)..=(v + r).min(h as i64 - 1) {
+                        for nu in (u - r).max(0)..=(u + r).min(w as i64 - 1) {
+                            if holds(owner[nv as usize * w + nu as usize]) {
+                                touching += 1;
+                                continue 'pixels;
+                            }
+                        }
+                    }
+                }
+                if touching >= s.min_resting_pixels {
+                    standing[k] = true;
+                    changed = true;
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        for (k, st) in keep.iter_mut().zip(&standing) {
+            *k = *k && *st;
+        }
+        keep
+    }
+}
+
 impl Segmenter for ObjectSegmenter {
     fn segment(&self, input: &SceneInput<'_>) -> Result<Vec<Segment>, PerceptionError> {
         Ok(self.segment_scene(input)?.objects)
+    }
+}
+
+/// Clears `keep` at pixels whose range from `viewpoint` differs from one of their 8 neighbours'
+/// by more than `jump`; neighbours without a reading do not count.
+fn drop_range_jumps(
+    w: usize,
+    h: usize,
+    points: &[Point3<f64>],
+    viewpoint: &Point3<f64>,
+    jump: f64,
+    keep: &mut [bool],
+) {
+    let range: Vec<f64> = points.iter().map(|p| (p - viewpoint).norm()).collect();
+    let mut edge = Vec::new();
+    for v in 0..h {
+        for u in 0..w {
+            let i = v * w + u;
+            if !keep[i] {
+                continue;
+            }
+            let (u0, u1) = (u.saturating_sub(1), (u + 1).min(w - 1));
+            let (v0, v1) = (v.saturating_sub(1), (v + 1).min(h - 1));
+            // A neighbour without a reading gives NaN, and NaN comparisons are false.
+            let jumps = (v0..=v1)
+                .any(|nv| (u0..=u1).any(|nu| (range[i] - range[nv * w + nu]).abs() > jump));
+            if jumps {
+                edge.push(i);
+            }
+        }
+    }
+    for i in edge {
+        keep[i] = false;
     }
 }
 
@@ -527,6 +774,51 @@ pub struct PartSettings {
     pub concavity_tolerance: f64,
     /// Parts with fewer pixels than this fraction of the object merge into their best neighbour.
     pub min_part_fraction: f64,
+    /// When the convex merging leaves one part, split an elongated object where its thickness
+    /// changes along its main axis (see [`AxisSplit`]).
+    pub axis_split: bool,
+    /// The rules of the split along the axis.
+    pub axis: AxisSplit,
+}
+
+/// When [`PartSegmenter`] cuts an elongated object across its main axis.
+///
+/// The object's points are put in the frame of their principal axes: `s1` along the object (the
+/// largest spread), `s2` across it, `s3` toward the camera. Along `s1`, the object is cut into
+/// slices; each slice has a width (the 5th to 95th percentile of `s2`) and a top (the 90th
+/// percentile of `s3`). The cut is the one step that best explains both profiles (least squares
+/// of two constant pieces); it is made when the two pieces really differ.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AxisSplit {
+    /// The object's length (2nd to 98th percentile of `s1`) must be at least this times its width.
+    pub min_elongation: f64,
+    /// Number of slices along the axis.
+    pub slices: usize,
+    /// Each piece must hold at least this fraction of the length.
+    pub min_piece_fraction: f64,
+    /// The wider piece's mean width over the narrower one's must reach this ratio, or the tops
+    /// must differ by `min_top_step`.
+    pub min_width_ratio: f64,
+    /// Smallest difference of the two pieces' mean widths, metres.
+    pub min_width_step: f64,
+    /// Smallest difference of the two pieces' mean tops, metres.
+    pub min_top_step: f64,
+    /// The two-piece fit must leave at most this fraction of the profiles' variance.
+    pub max_residual: f64,
+}
+
+impl Default for AxisSplit {
+    fn default() -> Self {
+        AxisSplit {
+            min_elongation: 1.8,
+            slices: 24,
+            min_piece_fraction: 0.12,
+            min_width_ratio: 1.3,
+            min_width_step: 0.008,
+            min_top_step: 0.006,
+            max_residual: 0.4,
+        }
+    }
 }
 
 impl Default for PartSettings {
@@ -537,6 +829,8 @@ impl Default for PartSettings {
             max_gap: 0.012,
             concavity_tolerance: 12f64.to_radians(),
             min_part_fraction: 0.06,
+            axis_split: true,
+            axis: AxisSplit::default(),
         }
     }
 }
@@ -561,6 +855,32 @@ impl PartSettings {
                 what: "PartSettings::min_part_fraction".into(),
                 value: self.min_part_fraction,
                 why: "must be in [0, 0.5)".into(),
+            });
+        }
+        self.axis.validate()
+    }
+}
+
+impl AxisSplit {
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<(), PerceptionError> {
+        positive("AxisSplit::min_elongation", self.min_elongation)?;
+        positive("AxisSplit::min_width_ratio", self.min_width_ratio)?;
+        positive("AxisSplit::min_width_step", self.min_width_step)?;
+        positive("AxisSplit::min_top_step", self.min_top_step)?;
+        positive("AxisSplit::max_residual", self.max_residual)?;
+        if !(4..=1000).contains(&self.slices) {
+            return Err(PerceptionError::InvalidParameter {
+                what: "AxisSplit::slices".into(),
+                value: self.slices as f64,
+                why: "must be 4..=1000".into(),
+            });
+        }
+        if !(self.min_piece_fraction > 0.0 && self.min_piece_fraction < 0.5) {
+            return Err(PerceptionError::InvalidParameter {
+                what: "AxisSplit::min_piece_fraction".into(),
+                value: self.min_piece_fraction,
+                why: "must be in (0, 0.5)".into(),
             });
         }
         Ok(())
@@ -770,6 +1090,21 @@ impl PartSegmenter {
         let mut roots: Vec<usize> = owner.iter().copied().filter(|&o| o != usize::MAX).collect();
         roots.sort_unstable();
         roots.dedup();
+        // One convex piece: an elongated object may still have parts of different thickness
+        // along its axis (a flashlight's body and head).
+        if roots.len() == 1 && s.axis_split {
+            let pixels: Vec<usize> = (0..w * h).filter(|&i| active[i]).collect();
+            if let Some(side) = split_along_axis(points, &pixels, &input.viewpoint, s) {
+                owner.iter_mut().for_each(|o| *o = usize::MAX);
+                let mut queue = VecDeque::new();
+                for (&i, &b) in pixels.iter().zip(&side) {
+                    owner[i] = usize::from(b);
+                    queue.push_back(i);
+                }
+                flood_owners(w, h, &fill, &mut owner, queue);
+                roots = vec![0, 1];
+            }
+        }
         let mut masks: Vec<Mask> = roots
             .iter()
             .map(|&r| Mask::from_fn(w, h, |u, v| owner[v * w + u] == r))
@@ -783,25 +1118,138 @@ impl PartSegmenter {
     }
 }
 
-/// Unit normal of a point set by PCA (smallest-eigenvalue eigenvector); `None` below 3 points.
+/// The `q`-quantile (0..1) of `values` (reordered in place); `values` must not be empty.
+fn quantile(values: &mut [f64], q: f64) -> f64 {
+    let k = ((values.len() - 1) as f64 * q).round() as usize;
+    *values.select_nth_unstable_by(k, f64::total_cmp).1
+}
+
+/// Mean and sum of squared deviations.
+fn mean_sse(values: &[f64]) -> (f64, f64) {
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    (mean, values.iter().map(|v| (v - mean).powi(2)).sum())
+}
+
+/// Splits the points of `pixels` across the main axis where the object's width or top changes
+/// (see [`AxisSplit`]); `Some(side)` per pixel when the split is made.
+fn split_along_axis(
+    points: &[Point3<f64>],
+    pixels: &[usize],
+    viewpoint: &Point3<f64>,
+    settings: &PartSettings,
+) -> Option<Vec<bool>> {
+    let a = &settings.axis;
+    if pixels.len() < 50 || a.slices < 4 {
+        return None;
+    }
+    let n = pixels.len() as f64;
+    let mean = pixels
+        .iter()
+        .map(|&i| points[i].coords)
+        .sum::<Vector3<f64>>()
+        / n;
+    let mut cov = nalgebra::Matrix3::zeros();
+    for &i in pixels {
+        let d = points[i].coords - mean;
+        cov += d * d.transpose();
+    }
+    let eig = nalgebra::SymmetricEigen::new(cov / n);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&x, &y| eig.eigenvalues[y].total_cmp(&eig.eigenvalues[x]));
+    let e1 = eig.eigenvectors.column(order[0]).into_owned();
+    let e2 = eig.eigenvectors.column(order[1]).into_owned();
+    let mut e3 = eig.eigenvectors.column(order[2]).into_owned();
+    if e3.dot(&(viewpoint.coords - mean)) < 0.0 {
+        e3 = -e3;
+    }
+    if !(e1.iter().chain(&e2).chain(&e3).all(|x| x.is_finite())) {
+        return None;
+    }
+    let coords: Vec<[f64; 3]> = pixels
+        .iter()
+        .map(|&i| {
+            let d = points[i].coords - mean;
+            [d.dot(&e1), d.dot(&e2), d.dot(&e3)]
+        })
+        .collect();
+    let mut s1: Vec<f64> = coords.iter().map(|c| c[0]).collect();
+    let mut s2: Vec<f64> = coords.iter().map(|c| c[1]).collect();
+    let (lo, hi) = (quantile(&mut s1, 0.02), quantile(&mut s1, 0.98));
+    let width = quantile(&mut s2, 0.95) - quantile(&mut s2, 0.05);
+    let length = hi - lo;
+    if !(length > 0.0 && length >= a.min_elongation * width) {
+        return None;
+    }
+    // Width and top of each slice along the axis (slices with too few points are left out).
+    let step = length / a.slices as f64;
+    let mut slices: Vec<Vec<[f64; 3]>> = vec![Vec::new(); a.slices];
+    for c in &coords {
+        let k = ((c[0] - lo) / step).floor();
+        if k >= 0.0 && k < a.slices as f64 {
+            slices[k as usize].push(*c);
+        }
+    }
+    let min_points = (pixels.len() / (4 * a.slices)).max(5);
+    let mut profile: Vec<(usize, f64, f64)> = Vec::new();
+    for (k, sl) in slices.iter().enumerate() {
+        if sl.len() < min_points {
+            continue;
+        }
+        let mut across: Vec<f64> = sl.iter().map(|c| c[1]).collect();
+        let mut up: Vec<f64> = sl.iter().map(|c| c[2]).collect();
+        let w = quantile(&mut across, 0.95) - quantile(&mut across, 0.05);
+        profile.push((k, w, quantile(&mut up, 0.9)));
+    }
+    let min_slices = ((a.min_piece_fraction * a.slices as f64).ceil() as usize).max(2);
+    if profile.len() < 2 * min_slices {
+        return None;
+    }
+    let widths: Vec<f64> = profile.iter().map(|p| p.1).collect();
+    let tops: Vec<f64> = profile.iter().map(|p| p.2).collect();
+    let (_, total_w) = mean_sse(&widths);
+    let (_, total_t) = mean_sse(&tops);
+    // Both profiles weigh alike: each is scaled by its own total variance.
+    let (sw, st) = (total_w.max(1e-12), total_t.max(1e-12));
+    let mut best: Option<(f64, usize)> = None;
+    for cut in 1..profile.len() {
+        // The pieces are counted in slices along the axis, gaps included.
+        let (first, last) = (profile[cut - 1].0 + 1, a.slices - profile[cut].0);
+        if first < min_slices || last < min_slices {
+            continue;
+        }
+        let (_, lw) = mean_sse(&widths[..cut]);
+        let (_, rw) = mean_sse(&widths[cut..]);
+        let (_, lt) = mean_sse(&tops[..cut]);
+        let (_, rt) = mean_sse(&tops[cut..]);
+        let cost = (lw + rw) / sw + (lt + rt) / st;
+        if best.is_none_or(|(c, _)| cost < c) {
+            best = Some((cost, cut));
+        }
+    }
+    let (_, cut) = best?;
+    let (mw_l, rw_l) = mean_sse(&widths[..cut]);
+    let (mw_r, rw_r) = mean_sse(&widths[cut..]);
+    let (mt_l, rt_l) = mean_sse(&tops[..cut]);
+    let (mt_r, rt_r) = mean_sse(&tops[cut..]);
+    let width_step = (mw_l - mw_r).abs();
+    let width_ratio = mw_l.max(mw_r) / mw_l.min(mw_r).max(1e-6);
+    let wider = width_ratio >= a.min_width_ratio
+        && width_step >= a.min_width_step
+        && (rw_l + rw_r) <= a.max_residual * total_w;
+    let taller = (mt_l - mt_r).abs() >= a.min_top_step && (rt_l + rt_r) <= a.max_residual * total_t;
+    if !(wider || taller) {
+        return None;
+    }
+    // The cut lies halfway between the last slice of the first piece and the first of the second.
+    let at = lo + step * 0.5 * ((profile[cut - 1].0 + 1 + profile[cut].0) as f64);
+    Some(coords.iter().map(|c| c[0] >= at).collect())
+}
+
+/// Unit normal of a point set (copa-geom's PCA normal); `None` below 3 points.
 pub(crate) fn pca_normal(points: &[Vector3<f64>]) -> Option<Vector3<f64>> {
     if points.len() < 3 {
         return None;
     }
-    let n = points.len() as f64;
-    let mean = points.iter().sum::<Vector3<f64>>() / n;
-    let mut cov = Matrix3::zeros();
-    for p in points {
-        let d = p - mean;
-        cov += d * d.transpose();
-    }
-    let eig = SymmetricEigen::new(cov / n);
-    let (imin, _) = eig
-        .eigenvalues
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1.total_cmp(b.1))?;
-    let normal = eig.eigenvectors.column(imin).into_owned();
-    let len = normal.norm();
-    (len.is_finite() && len > 0.5).then(|| normal / len)
+    copa_geom::cloud::pca_normal(points).map(|(n, _)| n)
 }

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use copa_capture::folder::CaptureFolder;
 use copa_geom::mask::Mask;
 use copa_perception::grasp::{AntipodalSampler, GraspInput, GraspProposer, PandaHand, check_grasp};
-use copa_perception::segment::{ObjectSegmenter, SceneInput};
+use copa_perception::segment::{ObjectSegmenter, PartSegmenter, SceneInput, Segmenter};
 use nalgebra::{Point3, Vector3};
 
 fn capture_dir(test: &str) -> Option<PathBuf> {
@@ -60,6 +60,15 @@ fn objects_match_the_ground_truth_and_grasps_are_collision_free() {
             scene.objects.len()
         );
         assert!(iou > 0.7, "frame {name}: IoU {iou}");
+        // The robot's grippers in view and the clutter beyond the board are not objects.
+        for o in &scene.objects {
+            assert!(
+                o.mask.and(&truth).count() * 2 > o.pixels,
+                "frame {name}: {} ({} pixels) lies off the board",
+                o.name,
+                o.pixels
+            );
+        }
         if name != "0" {
             continue;
         }
@@ -90,5 +99,61 @@ fn objects_match_the_ground_truth_and_grasps_are_collision_free() {
                 assert!(check.target_between >= 20, "{what}: {check:?}");
             }
         }
+    }
+}
+
+#[test]
+fn the_flashlights_body_and_head_are_separate_parts() {
+    let Some(dir) = capture_dir("the_flashlights_body_and_head_are_separate_parts") else {
+        return;
+    };
+    let capture = CaptureFolder::open(&dir).expect("capture");
+    let frame = capture.load("0").expect("frame 0");
+    let cloud = frame.cloud().expect("cloud");
+    let rgb = copa_perception::to_rgb_image(&frame.rgb).expect("rgb");
+    let input = SceneInput {
+        rgb: &rgb,
+        cloud: &cloud,
+        viewpoint: Point3::from(frame.world_from_camera.translation.vector),
+        region: None,
+    };
+    let scene = ObjectSegmenter::default()
+        .segment_scene(&input)
+        .expect("segmentation");
+    // Frame 0: the flashlight's body passes through pixel (330, 135), its head through (252, 187).
+    let (body, head) = ((330, 135), (252, 187));
+    let flashlight = scene
+        .objects
+        .iter()
+        .find(|o| o.mask.get(body.0, body.1))
+        .expect("an object on the flashlight's body");
+    assert!(
+        flashlight.mask.get(head.0, head.1),
+        "body and head are one object"
+    );
+    let parts = PartSegmenter::default()
+        .segment(&SceneInput {
+            region: Some(&flashlight.mask),
+            ..input
+        })
+        .expect("parts");
+    println!(
+        "flashlight: {} pixels, parts {:?}",
+        flashlight.pixels,
+        parts.iter().map(|p| p.pixels).collect::<Vec<_>>()
+    );
+    let part_at = |(u, v): (usize, usize)| parts.iter().position(|p| p.mask.get(u, v));
+    let (b, h) = (part_at(body), part_at(head));
+    assert!(
+        b.is_some() && h.is_some() && b != h,
+        "body part {b:?}, head part {h:?}"
+    );
+    // Each of the two is a real piece of the flashlight, not a sliver.
+    for k in [b, h].into_iter().flatten() {
+        assert!(
+            parts[k].pixels * 6 > flashlight.pixels,
+            "part {k}: {} pixels",
+            parts[k].pixels
+        );
     }
 }

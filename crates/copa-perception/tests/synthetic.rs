@@ -4,7 +4,7 @@ use copa_geom::camera::PinholeCamera;
 use copa_geom::cloud::OrganizedCloud;
 use copa_geom::mask::Mask;
 use copa_geom::synthetic::{Object, Rendering, Scene, Shape, look_at, render};
-use copa_perception::arm::{arm_mask, drop_arm_segments};
+use copa_perception::arm::{ArmModel, arm_mask, drop_arm_segments};
 use copa_perception::grasp::{
     AntipodalSampler, FilterSettings, Grasp, GraspInput, GraspProposer, PandaHand, check_grasp,
     decode_graspnet_npy, filter_by_mask,
@@ -13,7 +13,9 @@ use copa_perception::import::{
     counts_to_mask, decode_coco_rle, decode_label_image, decode_rle_string, encode_rle_string,
     mask_to_counts,
 };
-use copa_perception::segment::{ObjectSegmenter, PartSegmenter, SceneInput, Segment, Segmenter};
+use copa_perception::segment::{
+    ObjectSegmenter, PartSegmenter, PartSettings, SceneInput, Segment, Segmenter,
+};
 use copa_perception::som::{Crop, SomSettings, draw_marks, number_segments};
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3};
 
@@ -628,4 +630,281 @@ fn arm_spheres_mask_their_pixels_and_drop_arm_segments() {
     let kept = drop_arm_segments(vec![on_arm, off_arm], &arm, 0.5);
     assert_eq!(kept.len(), 1);
     assert_eq!(kept[0].name, "cup");
+}
+
+fn cylinder(label: u32, pose: Isometry3<f64>, radius: f64, half_length: f64) -> Object {
+    Object {
+        shape: Shape::Cylinder {
+            pose,
+            radius,
+            half_length,
+        },
+        label,
+        colour: [60, 60, 70],
+    }
+}
+
+/// A cylinder lying on the table along the world direction at `yaw`, its axis through `centre`.
+fn lying(centre: [f64; 2], yaw: f64, radius: f64, half_length: f64, label: u32) -> Object {
+    let along = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+    let pose = Isometry3::from_parts(
+        Translation3::new(centre[0], centre[1], radius),
+        UnitQuaternion::rotation_between(&Vector3::z(), &along).expect("a rotation"),
+    );
+    cylinder(label, pose, radius, half_length)
+}
+
+/// A flashlight-like object: a thin body (radius 14 mm) with a wider head (radius 24 mm) along
+/// one axis, lying on the table; the head is labelled `HEAD`, the body `HANDLE`.
+fn flashlight_scene(yaw: f64) -> Scene {
+    let along = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+    let body_centre = Vector3::new(-0.02, 0.0, 0.0);
+    let head_centre = body_centre + along * (0.075 + 0.025);
+    Scene {
+        objects: vec![
+            table(),
+            lying([body_centre.x, body_centre.y], yaw, 0.014, 0.075, HANDLE),
+            lying([head_centre.x, head_centre.y], yaw, 0.024, 0.025, HEAD),
+        ],
+    }
+}
+
+fn two_parts_match(parts: &[Segment], f: &Fixture, what: &str) {
+    println!(
+        "{what}: parts {:?}",
+        parts.iter().map(|p| p.pixels).collect::<Vec<_>>()
+    );
+    assert_eq!(parts.len(), 2, "{what}: {} parts", parts.len());
+    let (kb, body) = best(parts, &f.r.mask(HANDLE));
+    let (kh, head) = best(parts, &f.r.mask(HEAD));
+    println!("{what}: body IoU {body:.3}, head IoU {head:.3}");
+    assert_ne!(kb, kh, "{what}: body and head fell into one part");
+    assert!(body > 0.8 && head > 0.8, "{what}: body {body}, head {head}");
+}
+
+#[test]
+fn a_flashlight_splits_into_body_and_head_along_its_axis() {
+    for yaw in [0.0, 0.6, 2.0] {
+        let f = fixture(&flashlight_scene(yaw));
+        let whole = f.r.mask(HANDLE).or(&f.r.mask(HEAD));
+        let input = SceneInput {
+            region: Some(&whole),
+            ..f.input()
+        };
+        let parts = PartSegmenter::default().segment(&input).expect("parts");
+        two_parts_match(&parts, &f, &format!("flashlight at yaw {yaw}"));
+        // With every edge counted as convex, the cut along the axis alone separates them ...
+        let settings = PartSettings {
+            concavity_tolerance: 3.1,
+            ..PartSettings::default()
+        };
+        let parts = PartSegmenter::new(settings)
+            .expect("settings")
+            .segment(&input)
+            .expect("parts");
+        two_parts_match(&parts, &f, &format!("axis cut only, yaw {yaw}"));
+        // ... and without it they stay one part.
+        let settings = PartSettings {
+            axis_split: false,
+            ..settings
+        };
+        let parts = PartSegmenter::new(settings)
+            .expect("settings")
+            .segment(&input)
+            .expect("parts");
+        assert_eq!(parts.len(), 1, "yaw {yaw}");
+    }
+    // A plain cylinder (a pen, a lying can) of one radius stays whole.
+    let scene = Scene {
+        objects: vec![table(), lying([0.0, 0.0], 0.4, 0.02, 0.08, 2)],
+    };
+    let f = fixture(&scene);
+    let can = f.r.mask(2);
+    let parts = PartSegmenter::default()
+        .segment(&SceneInput {
+            region: Some(&can),
+            ..f.input()
+        })
+        .expect("parts");
+    assert_eq!(
+        parts.len(),
+        1,
+        "{:?}",
+        parts.iter().map(|p| p.pixels).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn hovering_clusters_and_clusters_reaching_the_border_are_not_objects() {
+    let mut objects = scene().objects;
+    // A gripper-like box hovering 8 cm above the table, wholly in view; a box beyond the image
+    // border reaching into view; a small box resting on top of the red box.
+    objects.push(cuboid(
+        7,
+        [0.0, 0.0, 0.11],
+        [0.03, 0.02, 0.03],
+        0.0,
+        [180, 180, 180],
+    ));
+    objects.push(cuboid(
+        8,
+        [0.0, 0.32, 0.03],
+        [0.04, 0.12, 0.03],
+        0.0,
+        [200, 120, 200],
+    ));
+    objects.push(cuboid(
+        9,
+        [-0.13, 0.06, 0.07],
+        [0.012, 0.012, 0.01],
+        0.3,
+        [250, 250, 250],
+    ));
+    let f = fixture(&Scene { objects });
+    assert!(f.r.mask(7).count() > 500 && f.r.mask(8).count() > 500);
+    assert!(
+        (0..320).any(|u| f.r.labels[u] == 8),
+        "the far box reaches the image border"
+    );
+    let seg = ObjectSegmenter::default()
+        .segment_scene(&f.input())
+        .expect("segmentation");
+    for label in [7, 8] {
+        let truth = f.r.mask(label);
+        assert!(
+            seg.objects
+                .iter()
+                .all(|o| o.mask.and(&truth).count() * 5 < truth.count()),
+            "label {label} was kept as an object"
+        );
+    }
+    // Every object on the table is still found; the small box on the red box is kept (as its
+    // own object or as part of the red box's).
+    for label in [2, 3, 6, 9] {
+        let truth = f.r.mask(label);
+        let covered = seg
+            .objects
+            .iter()
+            .map(|o| o.mask.and(&truth).count())
+            .sum::<usize>();
+        assert!(
+            covered as f64 > 0.8 * truth.count() as f64,
+            "label {label}: {covered} of {} pixels",
+            truth.count()
+        );
+    }
+    // Without the enclosure test the box at the border comes back.
+    let plain = ObjectSegmenter::new(copa_perception::segment::ObjectSettings {
+        min_enclosed_fraction: 0.0,
+        ..Default::default()
+    })
+    .expect("settings")
+    .segment(&f.input())
+    .expect("segments");
+    let far = f.r.mask(8);
+    assert!(
+        plain
+            .iter()
+            .any(|o| o.mask.and(&far).count() * 2 > far.count())
+    );
+}
+
+fn panda_dir() -> std::path::PathBuf {
+    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/robots/panda")
+}
+
+#[test]
+fn the_pandas_rendered_spheres_are_masked_and_its_segment_dropped() {
+    let dir = panda_dir();
+    let arm = ArmModel::from_files(&dir.join("panda.urdf"), &dir.join("collision_spheres.json"))
+        .expect("the shipped Panda");
+    // Arm reaching forward and down (hand about 0.25 m above the table), fingers half open.
+    let names: Vec<String> = (1..=7)
+        .map(|k| format!("panda_joint{k}"))
+        .chain(["panda_finger_joint1".to_string()])
+        .collect();
+    let q = [0.0, 0.5, 0.0, -2.0, 0.0, 2.5, 0.785, 0.02];
+    let state = arm.joint_values(&names, &q).expect("joint state");
+    assert!(state.missing.is_empty(), "{:?}", state.missing);
+    let spheres = arm.spheres(&state.values).expect("spheres");
+    assert_eq!(spheres.len(), arm.sphere_count());
+    // The arm's spheres as a scene object each (label 10), beside a box (label 2) on the table.
+    let mut objects = vec![
+        table(),
+        cuboid(
+            2,
+            [0.55, -0.35, 0.04],
+            [0.05, 0.04, 0.04],
+            0.2,
+            [210, 40, 40],
+        ),
+    ];
+    objects.extend(spheres.iter().map(|(c, r)| Object {
+        shape: Shape::Sphere {
+            centre: *c,
+            radius: *r,
+        },
+        label: 10,
+        colour: [230, 230, 230],
+    }));
+    let camera = PinholeCamera::new(320, 240, 380.0, 380.0, 159.5, 119.5).expect("camera");
+    // From the side, so that the whole arm down to its base is in view.
+    let pose = look_at(
+        &Point3::new(0.4, -1.5, 1.2),
+        &Point3::new(0.35, 0.0, 0.15),
+        &Vector3::z(),
+    );
+    let r = render(&Scene { objects }, &camera, &pose);
+    let cloud = OrganizedCloud::from_depth(&r.depth, &camera, &pose).expect("cloud");
+    let rgb = image::RgbImage::from_fn(320, 240, |u, v| image::Rgb(r.rgb[(v * 320 + u) as usize]));
+    let arm_truth = r.mask(10);
+    assert!(arm_truth.count() > 2000, "the arm is in view");
+    let input = SceneInput {
+        rgb: &rgb,
+        cloud: &cloud,
+        viewpoint: Point3::from(pose.translation.vector),
+        region: None,
+    };
+    let objects = ObjectSegmenter::default()
+        .segment(&input)
+        .expect("segments");
+    // The arm stands on the table, so the segmenter alone keeps it as an object.
+    assert!(
+        objects
+            .iter()
+            .any(|o| o.mask.and(&arm_truth).count() * 2 > o.pixels),
+        "no segment on the arm"
+    );
+    let mask = arm
+        .mask(&state.values, &camera, &pose, Some(&r.depth), 0.01)
+        .expect("arm mask");
+    // The rendered spheres are the arm: the mask covers its pixels and little else.
+    let hit = mask.and(&arm_truth).count() as f64;
+    assert!(
+        hit > 0.98 * arm_truth.count() as f64,
+        "{hit} of {}",
+        arm_truth.count()
+    );
+    assert!(mask.count() as f64 <= 1.02 * arm_truth.count() as f64 + 50.0);
+    let kept = drop_arm_segments(objects, &mask, 0.5);
+    let cube = r.mask(2);
+    assert!(
+        kept.iter()
+            .all(|o| o.mask.and(&arm_truth).count() * 2 <= o.pixels),
+        "an arm segment survived"
+    );
+    assert_eq!(
+        kept.len(),
+        1,
+        "{:?}",
+        kept.iter().map(|k| k.pixels).collect::<Vec<_>>()
+    );
+    assert!(iou(&kept[0].mask, &cube) > 0.85);
+    // Mismatched joint states are errors, not panics.
+    assert!(arm.joint_values(&names, &q[..3]).is_err());
+    assert!(arm.spheres(&q[..3]).is_err());
+    let partial = arm
+        .joint_values(&names[..7], &q[..7])
+        .expect("fingers missing");
+    assert_eq!(partial.missing, vec!["panda_finger_joint1".to_string()]);
 }

@@ -4,8 +4,16 @@
 //! re-expressed so that it rotates about (or slides along) its own z axis: the rotation taking z to
 //! the joint axis is folded into the fixed transform before the joint, and its inverse into the one
 //! after. The fixed transforms between moving joints (joint origins and fixed joints) are composed
-//! once, when the chain is built. Forward kinematics then costs one `sin_cos`, one 3 x 3 product
-//! and a column mix per revolute joint, and allocates nothing.
+//! once, when the chain is built, and each is stored in the cheapest form that is exact for it: a
+//! rotation that is a signed permutation of the axes (joint frames turned by quarter turns, as in
+//! every DH-style description) picks and negates columns instead of multiplying, and a translation
+//! along one axis costs one scaled column. A rotation about z at the end of the chain (the Panda's
+//! hand is turned by -45 degrees) is folded into the last revolute joint's angle.
+//!
+//! Frames are 3 x 4 affine transforms (rotation columns and translation) held in plain arrays. All
+//! sines and cosines of a call are computed together up front ([`crate::trig`], eight lanes at a
+//! time) before the chain product, whose per-joint work for a z rotation is one mix of two columns.
+//! Nothing allocates and nothing locks.
 
 use nalgebra::{
     Isometry3, IsometryMatrix3, Matrix3, Matrix6, Matrix6xX, Rotation3, Translation3, Vector3,
@@ -13,9 +21,9 @@ use nalgebra::{
 
 use crate::error::{Result, RobotError};
 use crate::model::{JointKind, Robot};
-use crate::trig::sin_cos;
+use crate::trig::{LANES, sin_cos, sin_cos_lanes};
 
-/// A rigid transform as a rotation matrix and a translation (`x -> r x + t`).
+/// A rigid transform as a rotation matrix and a translation (`x -> r x + t`), for building chains.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Frame {
     r: Matrix3<f64>,
@@ -35,96 +43,254 @@ impl Frame {
         }
     }
 
-    #[inline(always)]
     fn then(&self, other: &Self) -> Self {
         Self {
             r: self.r * other.r,
             t: self.t + self.r * other.t,
         }
     }
+}
+
+type Col = [f64; 3];
+
+/// The hot-path frame: rotation columns `r[0..3]` and translation `t` (`x -> R x + t`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Affine {
+    r: [Col; 3],
+    t: Col,
+}
+
+impl Affine {
+    const IDENTITY: Self = Self {
+        r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        t: [0.0; 3],
+    };
+
+    fn from_frame(f: &Frame) -> Self {
+        let c = |j: usize| [f.r[(0, j)], f.r[(1, j)], f.r[(2, j)]];
+        Self {
+            r: [c(0), c(1), c(2)],
+            t: [f.t.x, f.t.y, f.t.z],
+        }
+    }
+
+    fn rotation(&self) -> Matrix3<f64> {
+        let r = &self.r;
+        Matrix3::new(
+            r[0][0], r[1][0], r[2][0], r[0][1], r[1][1], r[2][1], r[0][2], r[1][2], r[2][2],
+        )
+    }
+
+    fn translation(&self) -> Vector3<f64> {
+        Vector3::new(self.t[0], self.t[1], self.t[2])
+    }
 
     fn to_isometry_matrix(self) -> IsometryMatrix3<f64> {
         IsometryMatrix3::from_parts(
-            Translation3::from(self.t),
-            Rotation3::from_matrix_unchecked(self.r),
+            Translation3::from(self.translation()),
+            Rotation3::from_matrix_unchecked(self.rotation()),
         )
     }
 }
 
-/// The fixed transform before a joint, with its rotation stored as a signed permutation when it is
-/// one (the common case of joint frames turned by multiples of 90 degrees), which makes applying it
-/// free of multiplications.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Pre {
-    frame: Frame,
-    /// For each column `j` of the rotation: `(k, s)` with column `j = s * e_k`.
-    perm: Option<[(usize, f64); 3]>,
-    /// The translation when it lies along one axis: `(k, length)` (`None` for a general one).
-    axis_shift: Option<(usize, f64)>,
+/// `a * s + b * t`, column by column.
+#[inline(always)]
+fn mix(a: &Col, s: f64, b: &Col, t: f64) -> Col {
+    [
+        a[0] * s + b[0] * t,
+        a[1] * s + b[1] * t,
+        a[2] * s + b[2] * t,
+    ]
 }
 
-impl Pre {
-    fn new(frame: Frame) -> Self {
-        let mut f = frame;
+/// `a + b * s`.
+#[inline(always)]
+fn add_scaled(a: &Col, b: &Col, s: f64) -> Col {
+    [a[0] + b[0] * s, a[1] + b[1] * s, a[2] + b[2] * s]
+}
+
+/// A fixed rotation, stored as cheaply as is exact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Turn {
+    /// No rotation.
+    Identity,
+    /// A signed permutation: column `j` of the rotation is `signs[j] * e_{cols[j]}`, with `cols`
+    /// given by `order`.
+    Perm { order: Order, signs: [f64; 3] },
+    /// Any rotation, by columns.
+    General([Col; 3]),
+}
+
+/// The six orders of three columns; each is its own code path so that the columns are picked by
+/// constant indices (kept in registers) rather than by indices read from memory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Order {
+    Xyz,
+    Xzy,
+    Yxz,
+    Yzx,
+    Zxy,
+    Zyx,
+}
+
+impl Order {
+    fn of(cols: [usize; 3]) -> Option<Self> {
+        Some(match cols {
+            [0, 1, 2] => Self::Xyz,
+            [0, 2, 1] => Self::Xzy,
+            [1, 0, 2] => Self::Yxz,
+            [1, 2, 0] => Self::Yzx,
+            [2, 0, 1] => Self::Zxy,
+            [2, 1, 0] => Self::Zyx,
+            _ => return None,
+        })
+    }
+}
+
+/// Columns `A`, `B`, `C` of `r`, signed and mixed: the rotation columns of `r * P * Rz` for the
+/// signed permutation `P` with column order `(A, B, C)`, given the signed sines and cosines.
+#[inline(always)]
+fn perm_rz<const A: usize, const B: usize, const C: usize>(
+    r: &[Col; 3],
+    (c0, s0, c1, s1, z2): (f64, f64, f64, f64, f64),
+) -> [Col; 3] {
+    let (a, b, z) = (&r[A], &r[B], &r[C]);
+    [
+        mix(a, c0, b, s1),
+        mix(b, c1, a, -s0),
+        [z[0] * z2, z[1] * z2, z[2] * z2],
+    ]
+}
+
+/// A fixed translation (in the frame before the fixed rotation), stored as cheaply as is exact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Shift {
+    /// No translation.
+    Zero,
+    /// Along one axis: `(axis, length)`.
+    Axis(usize, f64),
+    /// Any translation.
+    General(Col),
+}
+
+/// A fixed transform: `shift`, then `turn`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Fixed {
+    turn: Turn,
+    shift: Shift,
+}
+
+impl Fixed {
+    fn new(frame: &Frame) -> Self {
         // Entries within 1e-14 of 0 or +-1 are exactly that (a quarter turn read from text).
-        for x in f.r.iter_mut() {
+        let mut r = frame.r;
+        for x in r.iter_mut() {
             if x.abs() < 1e-14 {
                 *x = 0.0;
             } else if (x.abs() - 1.0).abs() < 1e-14 {
                 *x = x.signum();
             }
         }
-        let mut perm = [(0usize, 0.0f64); 3];
+        let mut cols = [0usize; 3];
+        let mut signs = [0.0f64; 3];
         let mut is_perm = true;
-        for (j, slot) in perm.iter_mut().enumerate() {
-            let col = f.r.column(j);
+        for j in 0..3 {
+            let col = r.column(j);
             let nonzero: Vec<usize> = (0..3).filter(|&i| col[i] != 0.0).collect();
             if nonzero.len() == 1 && col[nonzero[0]].abs() == 1.0 {
-                *slot = (nonzero[0], col[nonzero[0]]);
+                cols[j] = nonzero[0];
+                signs[j] = col[nonzero[0]];
             } else {
                 is_perm = false;
             }
         }
-        let nonzero: Vec<usize> = (0..3).filter(|&i| frame.t[i] != 0.0).collect();
-        let axis_shift = match nonzero[..] {
-            [] => Some((0, 0.0)),
-            [k] => Some((k, frame.t[k])),
-            _ => None,
+        let order = if is_perm { Order::of(cols) } else { None };
+        let turn = match order {
+            None => Turn::General(Affine::from_frame(frame).r),
+            Some(Order::Xyz) if signs == [1.0; 3] => Turn::Identity,
+            Some(order) => Turn::Perm { order, signs },
         };
-        if is_perm {
-            Self {
-                frame: f,
-                perm: Some(perm),
-                axis_shift,
-            }
-        } else {
-            Self {
-                frame,
-                perm: None,
-                axis_shift,
+        Self {
+            turn,
+            shift: Self::shift_of(&frame.t),
+        }
+    }
+
+    fn shift_of(t: &Vector3<f64>) -> Shift {
+        let nonzero: Vec<usize> = (0..3).filter(|&i| t[i] != 0.0).collect();
+        match nonzero[..] {
+            [] => Shift::Zero,
+            [k] => Shift::Axis(k, t[k]),
+            _ => Shift::General([t.x, t.y, t.z]),
+        }
+    }
+
+    /// `f <- f * (translation by shift)`.
+    #[inline(always)]
+    fn shift(&self, f: &mut Affine) {
+        match self.shift {
+            Shift::Zero => {}
+            // Constant indices keep the columns in registers.
+            Shift::Axis(0, d) => f.t = add_scaled(&f.t, &f.r[0], d),
+            Shift::Axis(1, d) => f.t = add_scaled(&f.t, &f.r[1], d),
+            Shift::Axis(_, d) => f.t = add_scaled(&f.t, &f.r[2], d),
+            Shift::General(v) => {
+                let r = &f.r;
+                f.t = [
+                    f.t[0] + r[0][0] * v[0] + r[1][0] * v[1] + r[2][0] * v[2],
+                    f.t[1] + r[0][1] * v[0] + r[1][1] * v[1] + r[2][1] * v[2],
+                    f.t[2] + r[0][2] * v[0] + r[1][2] * v[1] + r[2][2] * v[2],
+                ];
             }
         }
     }
 
+    /// The rotation columns of `f * turn * Rz(angle)`, given `(sin, cos)` of the angle.
+    #[inline(always)]
+    fn turn_rz(&self, f: &mut Affine, s: f64, c: f64) {
+        let r = f.r;
+        let (a, b, z) = match self.turn {
+            Turn::Identity => (r[0], r[1], r[2]),
+            Turn::Perm { order, signs } => {
+                // Signs folded into the sine and cosine: one mix per column.
+                let k = (
+                    c * signs[0],
+                    s * signs[0],
+                    c * signs[1],
+                    s * signs[1],
+                    signs[2],
+                );
+                f.r = match order {
+                    Order::Xyz => perm_rz::<0, 1, 2>(&r, k),
+                    Order::Xzy => perm_rz::<0, 2, 1>(&r, k),
+                    Order::Yxz => perm_rz::<1, 0, 2>(&r, k),
+                    Order::Yzx => perm_rz::<1, 2, 0>(&r, k),
+                    Order::Zxy => perm_rz::<2, 0, 1>(&r, k),
+                    Order::Zyx => perm_rz::<2, 1, 0>(&r, k),
+                };
+                return;
+            }
+            Turn::General(m) => {
+                let col = |j: usize| -> Col {
+                    let v = m[j];
+                    [
+                        r[0][0] * v[0] + r[1][0] * v[1] + r[2][0] * v[2],
+                        r[0][1] * v[0] + r[1][1] * v[1] + r[2][1] * v[2],
+                        r[0][2] * v[0] + r[1][2] * v[1] + r[2][2] * v[2],
+                    ]
+                };
+                (col(0), col(1), col(2))
+            }
+        };
+        f.r = [mix(&a, c, &b, s), mix(&b, c, &a, -s), z];
+    }
+
     /// `f <- f * self`.
     #[inline(always)]
-    fn apply(&self, f: &mut Frame) {
-        match self.axis_shift {
-            Some((k, d)) => {
-                if d != 0.0 {
-                    f.t += f.r.column(k) * d;
-                }
-            }
-            None => f.t += f.r * self.frame.t,
-        }
-        match &self.perm {
-            Some(p) => {
-                let r = f.r;
-                for (j, &(k, s)) in p.iter().enumerate() {
-                    f.r.set_column(j, &(r.column(k) * s));
-                }
-            }
-            None => f.r *= self.frame.r,
+    fn apply(&self, f: &mut Affine) {
+        self.shift(f);
+        if self.turn != Turn::Identity {
+            self.turn_rz(f, 0.0, 1.0);
         }
     }
 }
@@ -142,12 +308,36 @@ enum Motion {
 #[derive(Debug, Clone, PartialEq)]
 struct Segment {
     /// From the previous z-aligned joint frame (or the base) to this joint's z-aligned frame.
-    pre: Pre,
+    pre: Fixed,
     motion: Motion,
     /// Which chain variable drives it, with `value = multiplier * q[var] + offset`.
     var: usize,
     multiplier: f64,
     offset: f64,
+}
+
+impl Segment {
+    /// The joint's value (angle or length) at `q`.
+    #[inline(always)]
+    fn value(&self, q: &[f64]) -> f64 {
+        self.multiplier * q[self.var] + self.offset
+    }
+
+    /// `f <- f * pre * motion`, with `(s, c)` the sine and cosine of a revolute joint's angle (and
+    /// `value` the length of a prismatic one).
+    #[inline(always)]
+    fn advance(&self, f: &mut Affine, s: f64, c: f64, value: f64) {
+        self.pre.shift(f);
+        match self.motion {
+            Motion::Rotate => self.pre.turn_rz(f, s, c),
+            Motion::Slide => {
+                if self.pre.turn != Turn::Identity {
+                    self.pre.turn_rz(f, 0.0, 1.0);
+                }
+                f.t = add_scaled(&f.t, &f.r[2], value);
+            }
+        }
+    }
 }
 
 /// A link frame along the chain: `after` segments have been applied, then `offset`.
@@ -170,8 +360,14 @@ pub struct Chain {
     base: String,
     tip: String,
     segments: Vec<Segment>,
-    /// From the last z-aligned joint frame to the tip.
-    tip_offset: Frame,
+    /// From the last z-aligned joint frame to the tip, once `tip_phase` is folded in.
+    tip_offset: Fixed,
+    /// A rotation about z of the tip offset, moved onto the last (revolute) joint's angle in the
+    /// tip computations.
+    tip_phase: f64,
+    /// Whether segment `k` is driven by variable `k` alone with multiplier 1 (no mimic joint), so
+    /// that each Jacobian column comes from one segment.
+    one_to_one: bool,
     links: Vec<LinkFrame>,
     link_names: Vec<String>,
     joint_names: Vec<String>,
@@ -183,8 +379,8 @@ pub struct Chain {
     continuous: Vec<bool>,
 }
 
-/// Chains with at most this many moving joints compute the Jacobian in one pass on the stack.
-const STACK_SEGMENTS: usize = 16;
+/// Chains with at most this many moving joints keep their sines and joint frames on the stack.
+const STACK_SEGMENTS: usize = 2 * LANES;
 
 /// The rotation taking z onto `axis`.
 fn z_to(axis: &Vector3<f64>) -> Matrix3<f64> {
@@ -192,6 +388,31 @@ fn z_to(axis: &Vector3<f64>) -> Matrix3<f64> {
     Rotation3::rotation_between(&z, axis)
         .unwrap_or_else(|| Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI))
         .into_inner()
+}
+
+/// The angle of `r` when it is a rotation about z (to 1e-14), else `None`.
+fn z_angle(r: &Matrix3<f64>) -> Option<f64> {
+    let off_axis = [r[(0, 2)], r[(1, 2)], r[(2, 0)], r[(2, 1)]];
+    (off_axis.iter().all(|x| x.abs() < 1e-14) && (r[(2, 2)] - 1.0).abs() < 1e-14)
+        .then(|| r[(1, 0)].atan2(r[(0, 0)]))
+}
+
+/// Splits the tail transform `tail` after a revolute joint into a phase about z and the rest.
+fn fold_tail(tail: &Frame, last_rotates: bool) -> (Fixed, f64) {
+    let fixed = Fixed::new(tail);
+    if !last_rotates || !matches!(fixed.turn, Turn::General(_)) {
+        return (fixed, 0.0);
+    }
+    let Some(phase) = z_angle(&tail.r) else {
+        return (fixed, 0.0);
+    };
+    // tail = Rz(phase) * (identity, Rz(-phase) t).
+    let back = Rotation3::from_axis_angle(&Vector3::z_axis(), -phase).into_inner();
+    let rest = Frame {
+        r: Matrix3::identity(),
+        t: back * tail.t,
+    };
+    (Fixed::new(&rest), phase)
 }
 
 impl Chain {
@@ -250,7 +471,7 @@ impl Chain {
                 };
                 let pre = acc.then(&origin).then(&align);
                 segments.push(Segment {
-                    pre: Pre::new(pre),
+                    pre: Fixed::new(&pre),
                     motion: if joint.kind == JointKind::Prismatic {
                         Motion::Slide
                     } else {
@@ -287,12 +508,21 @@ impl Chain {
             continuous.push(joint.kind == JointKind::Continuous);
             joint_names.push(joint.name.clone());
         }
+        let last_rotates = segments.last().is_some_and(|s| s.motion == Motion::Rotate);
+        let (tip_offset, tip_phase) = fold_tail(&acc, last_rotates);
+        let one_to_one = segments.len() == joint_indices.len()
+            && segments
+                .iter()
+                .enumerate()
+                .all(|(k, s)| s.var == k && s.multiplier == 1.0);
         Ok(Self {
             robot_name: robot.name().to_owned(),
             base: base.to_owned(),
             tip: tip.to_owned(),
             segments,
-            tip_offset: acc,
+            tip_offset,
+            tip_phase,
+            one_to_one,
             links,
             link_names,
             joint_names,
@@ -420,92 +650,81 @@ impl Chain {
         }
     }
 
-    /// Applies one segment to `f` in place.
+    /// Applies every segment in turn, calling `visit(k, frame)` after segment `k`; with
+    /// `tip_phase` the last joint's angle includes the folded tip rotation (for tip poses only).
     #[inline(always)]
-    fn advance(f: &mut Frame, seg: &Segment, q: &[f64]) {
-        seg.pre.apply(f);
-        Self::apply_motion(f, seg, q);
-    }
-
-    /// `(sin, cos)` of every revolute joint's value (and `(value, 0)` for prismatic ones), computed
-    /// up front: the evaluations are independent, so they overlap in the pipeline instead of
-    /// waiting on the chain product.
-    #[inline(always)]
-    fn sines(&self, q: &[f64]) -> [(f64, f64); STACK_SEGMENTS] {
-        let mut sc = [(0.0, 1.0); STACK_SEGMENTS];
-        for (slot, seg) in sc.iter_mut().zip(&self.segments) {
-            let value = seg.multiplier * q[seg.var] + seg.offset;
-            *slot = match seg.motion {
-                Motion::Rotate => sin_cos(value),
-                Motion::Slide => (value, 0.0),
-            };
-        }
-        sc
-    }
-
-    /// Applies one segment's motion given its precomputed `(sin, cos)` (or `(value, 0)`).
-    #[inline(always)]
-    fn apply_sincos(f: &mut Frame, seg: &Segment, s: f64, c: f64) {
-        match seg.motion {
-            Motion::Rotate => {
-                let x = f.r.column(0).into_owned();
-                let y = f.r.column(1).into_owned();
-                f.r.set_column(0, &(x * c + y * s));
-                f.r.set_column(1, &(y * c - x * s));
+    fn walk(&self, q: &[f64], tip_phase: bool, mut visit: impl FnMut(usize, &Affine)) -> Affine {
+        let n = self.segments.len();
+        let phase = if tip_phase { self.tip_phase } else { 0.0 };
+        let mut f = Affine::IDENTITY;
+        if n <= STACK_SEGMENTS {
+            // Every angle first: the sines are independent of each other and of the product.
+            let mut x = [[0.0; LANES]; 2];
+            let flat = x.as_flattened_mut();
+            for (slot, seg) in flat.iter_mut().zip(&self.segments) {
+                if seg.motion == Motion::Rotate {
+                    *slot = seg.value(q);
+                }
             }
-            Motion::Slide => {
-                f.t += f.r.column(2) * s;
+            if let Some(last) = n.checked_sub(1) {
+                flat[last] += phase;
             }
-        }
-    }
-
-    /// Applies one segment's motion (after its fixed transform) to `f` in place.
-    #[inline(always)]
-    fn apply_motion(f: &mut Frame, seg: &Segment, q: &[f64]) {
-        let value = seg.multiplier * q[seg.var] + seg.offset;
-        match seg.motion {
-            Motion::Rotate => {
-                let (s, c) = sin_cos(value);
-                let x = f.r.column(0).into_owned();
-                let y = f.r.column(1).into_owned();
-                f.r.set_column(0, &(x * c + y * s));
-                f.r.set_column(1, &(y * c - x * s));
+            let mut s = [[0.0; LANES]; 2];
+            let mut c = [[1.0; LANES]; 2];
+            sin_cos_lanes(&x[0], &mut s[0], &mut c[0]);
+            if n > LANES {
+                sin_cos_lanes(&x[1], &mut s[1], &mut c[1]);
             }
-            Motion::Slide => {
-                f.t += f.r.column(2) * value;
+            let (s, c) = (s.as_flattened(), c.as_flattened());
+            for (k, seg) in self.segments.iter().enumerate() {
+                let value = match seg.motion {
+                    Motion::Rotate => 0.0,
+                    Motion::Slide => seg.value(q),
+                };
+                seg.advance(&mut f, s[k], c[k], value);
+                visit(k, &f);
+            }
+        } else {
+            for (k, seg) in self.segments.iter().enumerate() {
+                let mut value = seg.value(q);
+                if k + 1 == n {
+                    value += phase;
+                }
+                let (s, c) = match seg.motion {
+                    Motion::Rotate => sin_cos(value),
+                    Motion::Slide => (0.0, 1.0),
+                };
+                seg.advance(&mut f, s, c, value);
+                visit(k, &f);
             }
         }
+        f
+    }
+
+    /// Forward kinematics to the tip without the length check (`q.len() == dof` is the caller's
+    /// duty).
+    #[inline(always)]
+    fn fk_affine(&self, q: &[f64]) -> Affine {
+        let mut f = self.walk(q, true, |_, _| {});
+        self.tip_offset.apply(&mut f);
+        f
     }
 
     /// Forward kinematics without the length check (`q.len() == dof` is the caller's duty).
     #[inline]
     pub(crate) fn fk_frame(&self, q: &[f64]) -> (Matrix3<f64>, Vector3<f64>) {
-        if self.segments.len() <= STACK_SEGMENTS {
-            let sc = self.sines(q);
-            let mut f = Frame::IDENTITY;
-            for (seg, &(s, c)) in self.segments.iter().zip(&sc) {
-                seg.pre.apply(&mut f);
-                Self::apply_sincos(&mut f, seg, s, c);
-            }
-            let f = f.then(&self.tip_offset);
-            return (f.r, f.t);
-        }
-        let mut f = Frame::IDENTITY;
-        for seg in &self.segments {
-            Self::advance(&mut f, seg, q);
-        }
-        let f = f.then(&self.tip_offset);
-        (f.r, f.t)
+        let f = self.fk_affine(q);
+        (f.rotation(), f.translation())
     }
 
     /// The tip pose in the base frame, `base_from_tip`, with a rotation matrix.
     ///
     /// # Errors
     /// [`RobotError::WrongDof`] when `q` has the wrong length.
+    #[inline]
     pub fn fk(&self, q: &[f64]) -> Result<IsometryMatrix3<f64>> {
         self.check(q)?;
-        let (r, t) = self.fk_frame(q);
-        Ok(Frame { r, t }.to_isometry_matrix())
+        Ok(self.fk_affine(q).to_isometry_matrix())
     }
 
     /// The tip pose in the base frame, `base_from_tip`, as an [`Isometry3`] (unit quaternion).
@@ -533,15 +752,26 @@ impl Chain {
                 got: out.len(),
             });
         }
-        let mut f = Frame::IDENTITY;
-        let mut applied = 0;
-        for (slot, lf) in out.iter_mut().zip(&self.links) {
-            while applied < lf.after {
-                Self::advance(&mut f, &self.segments[applied], q);
-                applied += 1;
+        let pose = |f: &Affine, offset: &Frame| -> IsometryMatrix3<f64> {
+            let frame = Frame {
+                r: f.rotation(),
+                t: f.translation(),
             }
-            *slot = f.then(&lf.offset).to_isometry_matrix();
-        }
+            .then(offset);
+            IsometryMatrix3::from_parts(
+                Translation3::from(frame.t),
+                Rotation3::from_matrix_unchecked(frame.r),
+            )
+        };
+        let mut next = 0;
+        let mut emit = |applied: usize, f: &Affine| {
+            while next < self.links.len() && self.links[next].after == applied {
+                out[next] = pose(f, &self.links[next].offset);
+                next += 1;
+            }
+        };
+        emit(0, &Affine::IDENTITY);
+        self.walk(q, false, |k, f| emit(k + 1, f));
         Ok(())
     }
 
@@ -555,81 +785,81 @@ impl Chain {
         Ok(out)
     }
 
+    /// Adds joint `seg`'s column to `col` (six entries) given its axis `z` and origin `o` and the
+    /// tip position `p`.
+    #[inline(always)]
+    fn add_column(col: &mut [f64], seg: &Segment, z: &Col, o: &Col, p: &Col) {
+        let m = seg.multiplier;
+        match seg.motion {
+            Motion::Rotate => {
+                let d = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
+                let v = [
+                    z[1] * d[2] - z[2] * d[1],
+                    z[2] * d[0] - z[0] * d[2],
+                    z[0] * d[1] - z[1] * d[0],
+                ];
+                for i in 0..3 {
+                    col[i] += m * z[i];
+                    col[i + 3] += m * v[i];
+                }
+            }
+            Motion::Slide => {
+                for i in 0..3 {
+                    col[i + 3] += m * z[i];
+                }
+            }
+        }
+    }
+
     /// The geometric Jacobian at the tip without checks; `jac` must be `6 x dof`.
     pub(crate) fn jacobian_frame(
         &self,
         q: &[f64],
         jac: &mut Matrix6xX<f64>,
     ) -> (Matrix3<f64>, Vector3<f64>) {
-        jac.fill(0.0);
+        let data = jac.as_mut_slice();
+        if self.one_to_one {
+            // Column k holds joint k's axis and origin until the tip is known.
+            let mut f = self.walk(q, true, |k, f| {
+                let col = &mut data[6 * k..6 * k + 6];
+                col[..3].copy_from_slice(&f.r[2]);
+                col[3..].copy_from_slice(&f.t);
+            });
+            self.tip_offset.apply(&mut f);
+            let p = f.t;
+            for (col, seg) in data.chunks_exact_mut(6).zip(&self.segments) {
+                let z = [col[0], col[1], col[2]];
+                let o = [col[3], col[4], col[5]];
+                col.fill(0.0);
+                Self::add_column(col, seg, &z, &o, &p);
+            }
+            return (f.rotation(), f.translation());
+        }
+        data.fill(0.0);
         if self.segments.len() <= STACK_SEGMENTS {
             // One pass, keeping the joint axes and origins on the stack.
-            let mut axes = [Vector3::zeros(); STACK_SEGMENTS];
-            let mut origins = [Vector3::zeros(); STACK_SEGMENTS];
-            let sc = self.sines(q);
-            let mut f = Frame::IDENTITY;
-            for (k, seg) in self.segments.iter().enumerate() {
-                seg.pre.apply(&mut f);
-                axes[k] = f.r.column(2).into_owned();
+            let mut axes = [[0.0; 3]; STACK_SEGMENTS];
+            let mut origins = [[0.0; 3]; STACK_SEGMENTS];
+            let mut f = self.walk(q, true, |k, f| {
+                axes[k] = f.r[2];
                 origins[k] = f.t;
-                Self::apply_sincos(&mut f, seg, sc[k].0, sc[k].1);
-            }
-            let f = f.then(&self.tip_offset);
+            });
+            self.tip_offset.apply(&mut f);
             for (k, seg) in self.segments.iter().enumerate() {
-                let (z, m) = (axes[k], seg.multiplier);
-                let mut col = jac.column_mut(seg.var);
-                match seg.motion {
-                    Motion::Rotate => {
-                        let v = z.cross(&(f.t - origins[k]));
-                        col[0] += m * z.x;
-                        col[1] += m * z.y;
-                        col[2] += m * z.z;
-                        col[3] += m * v.x;
-                        col[4] += m * v.y;
-                        col[5] += m * v.z;
-                    }
-                    Motion::Slide => {
-                        col[3] += m * z.x;
-                        col[4] += m * z.y;
-                        col[5] += m * z.z;
-                    }
-                }
+                let col = &mut data[6 * seg.var..6 * seg.var + 6];
+                Self::add_column(col, seg, &axes[k], &origins[k], &f.t);
             }
-            return (f.r, f.t);
+            return (f.rotation(), f.translation());
         }
         // Long chains: the joint frames are recomputed in a second pass once the tip is known,
         // which keeps this free of scratch storage.
-        let (r_tip, p_tip) = self.fk_frame(q);
-        let mut f = Frame::IDENTITY;
-        for seg in &self.segments {
-            seg.pre.apply(&mut f);
-            let z = f.r.column(2).into_owned();
-            let m = seg.multiplier;
-            let mut col = jac.column_mut(seg.var);
-            match seg.motion {
-                Motion::Rotate => {
-                    let v = z.cross(&(p_tip - f.t));
-                    col[0] += m * z.x;
-                    col[1] += m * z.y;
-                    col[2] += m * z.z;
-                    col[3] += m * v.x;
-                    col[4] += m * v.y;
-                    col[5] += m * v.z;
-                    let (s, c) = sin_cos(m * q[seg.var] + seg.offset);
-                    let x = f.r.column(0).into_owned();
-                    let y = f.r.column(1).into_owned();
-                    f.r.set_column(0, &(x * c + y * s));
-                    f.r.set_column(1, &(y * c - x * s));
-                }
-                Motion::Slide => {
-                    col[3] += m * z.x;
-                    col[4] += m * z.y;
-                    col[5] += m * z.z;
-                    f.t += z * (m * q[seg.var] + seg.offset);
-                }
-            }
-        }
-        (r_tip, p_tip)
+        let tip = self.fk_affine(q);
+        self.walk(q, true, |k, f| {
+            let seg = &self.segments[k];
+            let col = &mut data[6 * seg.var..6 * seg.var + 6];
+            Self::add_column(col, seg, &f.r[2], &f.t, &tip.t);
+        });
+        (tip.rotation(), tip.translation())
     }
 
     /// The geometric Jacobian of the tip, written into `jac` (resized to `6 x dof` if needed), and
@@ -648,7 +878,10 @@ impl Chain {
             *jac = Matrix6xX::zeros(self.dof());
         }
         let (r, t) = self.jacobian_frame(q, jac);
-        Ok(Frame { r, t }.to_isometry_matrix())
+        Ok(IsometryMatrix3::from_parts(
+            Translation3::from(t),
+            Rotation3::from_matrix_unchecked(r),
+        ))
     }
 
     /// The geometric Jacobian of the tip (allocating); see [`Chain::jacobian_into`].

@@ -78,13 +78,22 @@ pub struct LinkSpheres {
     pub bound: Sphere,
     /// Coarse spheres (fitted with a larger tolerance), whose union contains the geometry.
     pub coarse: Vec<Sphere>,
-    /// How far the coarse spheres reach beyond the surface at most (metres).
+    /// How far the coarse spheres reach beyond the surface at most (metres), as measured.
     pub coarse_excess: f64,
+    /// A guaranteed bound on the coarse spheres' excess (metres; 0 in files written before it
+    /// was recorded).
+    #[serde(default)]
+    pub coarse_excess_bound: f64,
     /// The fine spheres, whose union contains the link's collision geometry.
     pub spheres: Vec<Sphere>,
     /// How far the fine spheres reach beyond the link's surface at most (metres), as measured by
-    /// the fit.
+    /// the fit: the largest distance to the mesh of points spread densely (at most 0.5 mm apart by
+    /// default) over every sphere's part of the union's boundary outside the mesh.
     pub worst_excess: f64,
+    /// A guaranteed bound on the fine spheres' excess (metres): the largest `radius - depth of
+    /// the centre inside the mesh` (0 in files written before it was recorded).
+    #[serde(default)]
+    pub excess_bound: f64,
     /// Vertices of the link's collision mesh that the fit covered (all of them).
     pub mesh_vertices: usize,
 }
@@ -96,8 +105,11 @@ pub struct CollisionSpheres {
     pub format: String,
     /// The robot's name in its URDF.
     pub robot: String,
-    /// The excess the fit aimed for (metres).
+    /// The excess the fine fit aimed for (metres).
     pub tolerance: f64,
+    /// The excess the coarse fit aimed for (metres; 0 in files written before it was recorded).
+    #[serde(default)]
+    pub coarse_tolerance: f64,
     /// One entry per link with geometry.
     pub links: Vec<LinkSpheres>,
 }
@@ -170,11 +182,13 @@ impl CollisionSpheres {
             .iter()
             .map(|l| {
                 format!(
-                    "    {{\n    \"link\": {},\n    \"bound\": {},\n    \"coarse_excess\": {},\n    \"worst_excess\": {},\n    \"mesh_vertices\": {},\n    \"coarse\": {},\n    \"spheres\": {}\n    }}",
+                    "    {{\n    \"link\": {},\n    \"bound\": {},\n    \"coarse_excess\": {},\n    \"coarse_excess_bound\": {},\n    \"worst_excess\": {},\n    \"excess_bound\": {},\n    \"mesh_vertices\": {},\n    \"coarse\": {},\n    \"spheres\": {}\n    }}",
                     js(&l.link),
                     sphere(&l.bound),
                     js(&l.coarse_excess),
+                    js(&l.coarse_excess_bound),
                     js(&l.worst_excess),
+                    js(&l.excess_bound),
                     js(&l.mesh_vertices),
                     list(&l.coarse),
                     list(&l.spheres)
@@ -182,10 +196,11 @@ impl CollisionSpheres {
             })
             .collect();
         format!(
-            "{{\n  \"format\": {},\n  \"robot\": {},\n  \"tolerance\": {},\n  \"links\": [\n{}\n  ]\n}}",
+            "{{\n  \"format\": {},\n  \"robot\": {},\n  \"tolerance\": {},\n  \"coarse_tolerance\": {},\n  \"links\": [\n{}\n  ]\n}}",
             js(&self.format),
             js(&self.robot),
             js(&self.tolerance),
+            js(&self.coarse_tolerance),
             links.join(",\n")
         )
     }

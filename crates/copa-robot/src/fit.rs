@@ -2,16 +2,23 @@
 //!
 //! The surface of a link is cut into small triangles (edges no longer than
 //! [`FitSettings::spacing`]); a small triangle is *covered* when all three corners lie in one sphere,
-//! and then, a sphere being convex, the whole small triangle does. Candidate spheres sit on a grid
-//! of points inside the mesh, each with radius `distance to the surface + tolerance`, so that no
-//! point of a candidate lies more than `tolerance` beyond the surface (the segment from the centre
-//! to any point of the sphere leaves the mesh at least `distance` from the centre). A greedy set
-//! cover picks candidates by the number of still-uncovered small triangles and interior grid points;
-//! whatever no candidate covers gets a small sphere of its own. Redundant spheres are then dropped.
-//! The union therefore contains every vertex and the whole surface of the mesh.
+//! and then, a sphere being convex, the whole small triangle does. Candidate spheres are centred
+//! inside the mesh, each with radius `distance to the surface + tolerance`, so that no point of a
+//! candidate lies more than `tolerance` beyond the surface (the segment from the centre to any point
+//! of the sphere leaves the mesh at least `distance` from the centre). Centres come from two
+//! sources: a grid over the mesh's bounding box (kept where inside), and points spread over every
+//! triangle stepped inward along its normal by 0.5 to 16 tolerances, which puts tight spheres along
+//! edges and corners where grid points are too far in. A greedy set cover picks candidates by the
+//! number of still-uncovered small triangles and interior grid points (a spatial grid limits each
+//! candidate to the elements near it); whatever no candidate covers gets a small sphere of its own.
+//! Redundant spheres are then dropped. The union therefore contains every vertex and the whole
+//! surface of the mesh.
 //!
-//! The reported excess is measured, not assumed: points spread over every sphere's surface that are
-//! on the boundary of the union and outside the mesh are measured to the mesh surface.
+//! The excess is reported two ways, both in metres: [`measure_excess`] spreads points at most
+//! [`FitSettings::excess_spacing`] apart over every sphere's surface and measures those on the
+//! boundary of the union and outside the mesh to the mesh surface (honest to about half the
+//! spacing); [`excess_bound`] is a guaranteed bound from each sphere's radius and the depth of its
+//! centre. [`surface_points_outside`] checks coverage on seeded random surface points.
 
 use std::collections::BinaryHeap;
 use std::path::{Path, PathBuf};
@@ -22,6 +29,7 @@ use crate::collision::{CollisionSpheres, LinkSpheres, SPHERES_FORMAT, Sphere};
 use crate::error::{Result, RobotError};
 use crate::mesh::TriMesh;
 use crate::model::{Robot, Shape};
+use crate::sample;
 
 /// Settings of the sphere fit.
 #[derive(Debug, Clone, PartialEq)]
@@ -33,8 +41,10 @@ pub struct FitSettings {
     /// Longest edge of the small triangles the surface is cut into (metres); `None` for the
     /// tolerance.
     pub spacing: Option<f64>,
-    /// Points per sphere for measuring the excess.
+    /// Fewest points per sphere for measuring the excess.
     pub excess_samples: usize,
+    /// Largest spacing of the points spread over each sphere to measure the excess (metres).
+    pub excess_spacing: f64,
     /// Sides of the prism that stands in for a URDF cylinder.
     pub cylinder_sides: u32,
 }
@@ -47,6 +57,7 @@ impl Default for FitSettings {
             coarse_tolerance: 0.025,
             spacing: None,
             excess_samples: 400,
+            excess_spacing: 5e-4,
             cylinder_sides: 24,
         }
     }
@@ -70,6 +81,7 @@ impl FitSettings {
         if let Some(s) = self.spacing {
             positive("spacing", s)?;
         }
+        positive("excess_spacing", self.excess_spacing)?;
         Ok(())
     }
 }
@@ -79,8 +91,10 @@ impl FitSettings {
 pub struct MeshFit {
     /// The spheres, whose union contains the mesh surface.
     pub spheres: Vec<Sphere>,
-    /// The measured worst excess (metres).
+    /// The measured worst excess (metres), see [`measure_excess`].
     pub worst_excess: f64,
+    /// A guaranteed bound on the excess (metres), see [`excess_bound`].
+    pub excess_bound: f64,
 }
 
 /// Points spread evenly over the unit sphere (a Fibonacci lattice).
@@ -127,30 +141,113 @@ fn refine(mesh: &TriMesh, h: f64) -> (Vec<Point3<f64>>, Vec<[usize; 3]>) {
     (points, tris)
 }
 
+/// A uniform grid of cells over a box, each listing the items whose anchor point falls in it, for
+/// "what lies near this sphere" queries.
+struct Grid {
+    lo: Point3<f64>,
+    cell: f64,
+    dims: [usize; 3],
+    cells: Vec<Vec<u32>>,
+}
+
+impl Grid {
+    fn new(lo: Point3<f64>, hi: Point3<f64>, cell: f64) -> Self {
+        let dims = [0, 1, 2].map(|k| (((hi[k] - lo[k]) / cell).floor() as usize + 1).min(512));
+        Self {
+            lo,
+            cell,
+            dims,
+            cells: vec![Vec::new(); dims[0] * dims[1] * dims[2]],
+        }
+    }
+
+    fn coord(&self, x: f64, k: usize) -> usize {
+        (((x - self.lo[k]) / self.cell).floor().max(0.0) as usize).min(self.dims[k] - 1)
+    }
+
+    fn insert(&mut self, p: &Point3<f64>, item: u32) {
+        let (i, j, k) = (self.coord(p.x, 0), self.coord(p.y, 1), self.coord(p.z, 2));
+        self.cells[(i * self.dims[1] + j) * self.dims[2] + k].push(item);
+    }
+
+    /// Calls `f` with every item anchored within the box `centre +- reach`.
+    fn near(&self, centre: &Point3<f64>, reach: f64, mut f: impl FnMut(u32)) {
+        let lo = [0, 1, 2].map(|k| self.coord(centre[k] - reach, k));
+        let hi = [0, 1, 2].map(|k| self.coord(centre[k] + reach, k));
+        for i in lo[0]..=hi[0] {
+            for j in lo[1]..=hi[1] {
+                for k in lo[2]..=hi[2] {
+                    for &item in &self.cells[(i * self.dims[1] + j) * self.dims[2] + k] {
+                        f(item);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Candidate centres near the surface: from points spread over every triangle, steps of
+/// `depths` along the inward normal, kept when inside the mesh.
+fn offset_centres(mesh: &TriMesh, spacing: f64, depths: &[f64]) -> Vec<Point3<f64>> {
+    // Outward normals when the signed volume is positive (counter-clockwise seen from outside).
+    let volume: f64 = (0..mesh.triangles.len())
+        .map(|k| {
+            let [a, b, c] = mesh.corners(k);
+            a.coords.dot(&b.coords.cross(&c.coords))
+        })
+        .sum();
+    let inward = if volume >= 0.0 { -1.0 } else { 1.0 };
+    let mut out = Vec::new();
+    for k in 0..mesh.triangles.len() {
+        let [a, b, c] = mesh.corners(k);
+        let n = (b - a).cross(&(c - a));
+        let Some(n) = n.try_normalize(1e-18) else {
+            continue;
+        };
+        let longest = (b - a).norm().max((c - b).norm()).max((a - c).norm());
+        let m = ((longest / spacing).ceil() as usize).clamp(1, 200);
+        for i in 0..=m {
+            for j in 0..=(m - i) {
+                let (u, v) = (i as f64 / m as f64, j as f64 / m as f64);
+                let p = a + (b - a) * u + (c - a) * v;
+                for &d in depths {
+                    let centre = p + n * (inward * d);
+                    if mesh.contains(&centre) {
+                        out.push(centre);
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
 /// Fits spheres to one closed mesh (see the module docs).
-#[allow(clippy::needless_range_loop)] // elements are indexed in several arrays at once
 ///
 /// # Errors
 /// [`RobotError::BadSetting`] for unusable settings.
+#[allow(clippy::needless_range_loop)] // elements are indexed in several arrays at once
 pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
     settings.validate()?;
     if mesh.triangles.is_empty() {
         return Ok(MeshFit {
             spheres: Vec::new(),
             worst_excess: 0.0,
+            excess_bound: 0.0,
         });
     }
     let tol = settings.tolerance;
     let (lo, hi) = mesh.bounds();
     let extent = hi - lo;
-    let h = settings.spacing.unwrap_or(tol).max(extent.max() / 300.0);
+    let size = extent.max();
+    let h = settings.spacing.unwrap_or(tol).max(size / 300.0);
     let (points, tris) = refine(mesh, h);
 
     // Interior grid: candidate centres, and points the spheres must cover too.
     // The grid follows the mesh's size, not the tolerance: thin parts still get candidates.
-    let g = (extent.max() / 40.0).max(5e-4);
+    let g = (size / 40.0).max(5e-4);
     let counts = extent.map(|e| ((e / g).floor() as usize).max(1));
-    let mut interior: Vec<(Point3<f64>, f64)> = Vec::new();
+    let mut interior: Vec<Point3<f64>> = Vec::new();
     for i in 0..counts.x {
         for j in 0..counts.y {
             for k in 0..counts.z {
@@ -161,13 +258,29 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
                         (k as f64 + 0.5) * extent.z / counts.z as f64,
                     );
                 if mesh.contains(&c) {
-                    interior.push((c, mesh.distance(&c)));
+                    interior.push(c);
                 }
             }
         }
     }
+    // Centres near the surface, where tight spheres must sit (by edges and corners above all).
+    let depths: Vec<f64> = [0.5, 1.0, 2.0, 4.0, 8.0, 16.0]
+        .iter()
+        .map(|f| f * tol)
+        .filter(|&d| d < 0.5 * size)
+        .collect();
+    let mut centres = offset_centres(mesh, (2.0 * tol).max(size / 150.0), &depths);
+    centres.extend_from_slice(&interior);
+    let candidates: Vec<Sphere> = centres
+        .iter()
+        .map(|&c| Sphere {
+            center: c,
+            radius: mesh.distance(&c) + tol,
+        })
+        .collect();
 
-    // Elements to cover: small triangles, then interior points (as one-point elements).
+    // Elements to cover: small triangles, then interior points (as one-point elements), anchored
+    // in a grid by their first corner.
     let n_tri = tris.len();
     let n_elem = n_tri + interior.len();
     let element_points = |e: usize| -> [Point3<f64>; 3] {
@@ -175,37 +288,26 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
             let t = tris[e];
             [points[t[0]], points[t[1]], points[t[2]]]
         } else {
-            let p = interior[e - n_tri].0;
+            let p = interior[e - n_tri];
             [p, p, p]
         }
     };
-    let candidates: Vec<Sphere> = interior
-        .iter()
-        .map(|&(c, d)| Sphere {
-            center: c,
-            radius: d + tol,
-        })
-        .collect();
-    let mut cover_lists: Vec<Vec<u32>> = Vec::with_capacity(candidates.len());
-    let mut inside = vec![false; points.len()];
-    for s in &candidates {
-        let r2 = s.radius * s.radius;
-        for (flag, p) in inside.iter_mut().zip(&points) {
-            *flag = (p - s.center).norm_squared() <= r2;
-        }
-        let mut list = Vec::new();
-        for (e, t) in tris.iter().enumerate() {
-            if inside[t[0]] && inside[t[1]] && inside[t[2]] {
-                list.push(e as u32);
-            }
-        }
-        for (k, (p, _)) in interior.iter().enumerate() {
-            if (p - s.center).norm_squared() <= r2 {
-                list.push((n_tri + k) as u32);
-            }
-        }
-        cover_lists.push(list);
+    let pad = Vector3::repeat(2.0 * h);
+    let mut grid = Grid::new(lo - pad, hi + pad, (4.0 * tol).max(size / 60.0));
+    for e in 0..n_elem {
+        grid.insert(&element_points(e)[0], e as u32);
     }
+    let contains_elem = |s: &Sphere, e: usize| element_points(e).iter().all(|p| s.contains(p));
+    let members_of = |s: &Sphere| -> Vec<u32> {
+        let mut list = Vec::new();
+        grid.near(&s.center, s.radius, |e| {
+            if contains_elem(s, e as usize) {
+                list.push(e);
+            }
+        });
+        list
+    };
+    let cover_lists: Vec<Vec<u32>> = candidates.iter().map(members_of).collect();
 
     // Lazy greedy set cover: a candidate's gain only shrinks as elements get covered.
     let mut covered = vec![false; n_elem];
@@ -237,34 +339,29 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
     }
     // Whatever is left gets a sphere through its own corners.
     for e in 0..n_elem {
-        if covered[e]
-            || chosen
-                .iter()
-                .any(|s| element_points(e).iter().all(|p| s.contains(p)))
-        {
+        if covered[e] {
             continue;
         }
         let pts = element_points(e);
         let center = Point3::from((pts[0].coords + pts[1].coords + pts[2].coords) / 3.0);
         let radius = pts.iter().map(|p| (p - center).norm()).fold(0.0, f64::max);
-        chosen.push(Sphere { center, radius });
+        let s = Sphere { center, radius };
+        for m in members_of(&s) {
+            covered[m as usize] = true;
+        }
+        covered[e] = true;
+        chosen.push(s);
     }
 
     // Drop spheres whose every element another chosen sphere also covers, smallest first.
-    let contains_elem = |s: &Sphere, e: usize| element_points(e).iter().all(|p| s.contains(p));
     let mut order: Vec<usize> = (0..chosen.len()).collect();
     order.sort_by(|&a, &b| chosen[a].radius.total_cmp(&chosen[b].radius));
     let mut count = vec![0u32; n_elem];
-    let mut members: Vec<Vec<u32>> = Vec::with_capacity(chosen.len());
-    for s in &chosen {
-        let list: Vec<u32> = (0..n_elem)
-            .filter(|&e| contains_elem(s, e))
-            .map(|e| e as u32)
-            .collect();
-        for &e in &list {
+    let members: Vec<Vec<u32>> = chosen.iter().map(members_of).collect();
+    for list in &members {
+        for &e in list {
             count[e as usize] += 1;
         }
-        members.push(list);
     }
     let mut keep = vec![true; chosen.len()];
     for &i in &order {
@@ -280,24 +377,83 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
         .zip(keep)
         .filter_map(|(s, k)| k.then_some(s))
         .collect();
-    let worst_excess = measure_excess(mesh, &spheres, settings.excess_samples);
+    let worst_excess = measure_excess(
+        mesh,
+        &spheres,
+        settings.excess_spacing,
+        settings.excess_samples,
+    );
+    let excess_bound = excess_bound(mesh, &spheres);
     Ok(MeshFit {
         spheres,
         worst_excess,
+        excess_bound,
     })
 }
 
-/// The largest distance from a point on the boundary of the union of `spheres` that lies outside
-/// `mesh` to the mesh surface, over `samples` points per sphere.
+/// A guaranteed upper bound on how far the union of `spheres` reaches beyond `mesh`: for a sphere
+/// whose centre is inside at depth `d`, no point of it lies farther than `radius - d` from the
+/// surface (the segment from the centre leaves the mesh at least `d` from the centre); for a
+/// centre outside at distance `d`, `radius + d`. The largest of these over all spheres.
 #[must_use]
-pub fn measure_excess(mesh: &TriMesh, spheres: &[Sphere], samples: usize) -> f64 {
-    let dirs = unit_sphere_points(samples.max(1));
+pub fn excess_bound(mesh: &TriMesh, spheres: &[Sphere]) -> f64 {
+    spheres
+        .iter()
+        .map(|s| {
+            let d = mesh.distance(&s.center);
+            if mesh.contains(&s.center) {
+                s.radius - d
+            } else {
+                s.radius + d
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The measured worst excess of `spheres` over `mesh`: every sphere's surface is sampled with
+/// points no farther than `spacing` apart (a Fibonacci lattice, at least `min_samples` points), and each sample that lies on the
+/// boundary of the union (inside no other sphere) and outside the mesh is measured to the mesh
+/// surface. The true worst excess exceeds this by at most about `spacing / 2` (distance to the mesh
+/// changes no faster than position); [`excess_bound`] gives a guaranteed bound.
+#[must_use]
+pub fn measure_excess(mesh: &TriMesh, spheres: &[Sphere], spacing: f64, min_samples: usize) -> f64 {
+    if spheres.is_empty() {
+        return 0.0;
+    }
+    let spacing = if spacing.is_finite() && spacing > 0.0 {
+        spacing
+    } else {
+        1e-3
+    };
+    let all: Vec<Sphere> = spheres.to_vec();
+    let Some(bound) = Sphere::enclosing(&all) else {
+        return 0.0;
+    };
+    let r_max = spheres.iter().map(|s| s.radius).fold(0.0, f64::max);
+    let reach = Vector3::repeat(bound.radius);
+    let mut grid = Grid::new(
+        bound.center - reach,
+        bound.center + reach,
+        (2.0 * r_max).max(bound.radius / 100.0).max(1e-4),
+    );
+    for (i, s) in spheres.iter().enumerate() {
+        grid.insert(&s.center, i as u32);
+    }
     let mut worst = 0.0f64;
     for (i, s) in spheres.iter().enumerate() {
-        for d in &dirs {
+        // Samples spaced at most `spacing`: area per point 4 pi r^2 / n <= spacing^2.
+        let area = 4.0 * std::f64::consts::PI * s.radius * s.radius;
+        let n = ((area / (spacing * spacing)).ceil() as usize).clamp(min_samples.max(16), 400_000);
+        for d in unit_sphere_points(n) {
             let p = s.center + d * s.radius;
-            let buried = spheres.iter().enumerate().any(|(j, t)| {
-                j != i && (p - t.center).norm_squared() < (t.radius * t.radius) * (1.0 - 1e-12)
+            let mut buried = false;
+            grid.near(&p, r_max, |j| {
+                let t = &spheres[j as usize];
+                if j as usize != i
+                    && (p - t.center).norm_squared() < (t.radius * t.radius) * (1.0 - 1e-12)
+                {
+                    buried = true;
+                }
             });
             if buried || mesh.contains(&p) {
                 continue;
@@ -306,6 +462,29 @@ pub fn measure_excess(mesh: &TriMesh, spheres: &[Sphere], samples: usize) -> f64
         }
     }
     worst
+}
+
+/// How many of `per_triangle` seeded random points on every triangle of `mesh` lie outside the
+/// union of `spheres` (0 for a covering set); a check of the fit beyond the mesh vertices.
+#[must_use]
+pub fn surface_points_outside(
+    mesh: &TriMesh,
+    spheres: &[Sphere],
+    per_triangle: usize,
+    seed: u64,
+) -> usize {
+    let mut rng = sample::generator(seed);
+    let mut outside = 0;
+    for k in 0..mesh.triangles.len() {
+        let [a, b, c] = mesh.corners(k);
+        for _ in 0..per_triangle {
+            let p = sample::triangle_point(&mut rng, &a, &b, &c);
+            if !spheres.iter().any(|s| s.contains(&p)) {
+                outside += 1;
+            }
+        }
+    }
+    outside
 }
 
 /// The collision geometry of one link, gathered into one mesh in the link frame, plus the URDF's
@@ -428,8 +607,10 @@ pub fn fit_robot(
             bound: round_out(&bound),
             coarse,
             coarse_excess: up(coarse_fit.worst_excess),
+            coarse_excess_bound: up(coarse_fit.excess_bound),
             spheres,
             worst_excess: up(fit.worst_excess),
+            excess_bound: up(fit.excess_bound),
             mesh_vertices: g.mesh.vertices.len(),
         });
     }
@@ -437,6 +618,7 @@ pub fn fit_robot(
         format: SPHERES_FORMAT.to_owned(),
         robot: robot.name().to_owned(),
         tolerance: settings.tolerance,
+        coarse_tolerance: settings.coarse_tolerance.max(settings.tolerance),
         links,
     })
 }
@@ -444,6 +626,26 @@ pub fn fit_robot(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn excess_of_a_known_sphere_is_measured_and_bounded() {
+        // One sphere of radius 0.07 around a cube of half side 0.04 (corners 0.069 out) reaches
+        // 0.07 - 0.04 = 0.03 beyond the face centres, its farthest.
+        let mesh = TriMesh::cuboid(&Vector3::new(0.04, 0.04, 0.04));
+        let s = [Sphere {
+            center: Point3::origin(),
+            radius: 0.07,
+        }];
+        let measured = measure_excess(&mesh, &s, 5e-4, 64);
+        assert!((measured - 0.03).abs() < 5e-4, "{measured}");
+        assert!((excess_bound(&mesh, &s) - 0.03).abs() < 1e-12);
+        assert_eq!(surface_points_outside(&mesh, &s, 20, 1), 0);
+        let small = [Sphere {
+            center: Point3::origin(),
+            radius: 0.05,
+        }];
+        assert!(surface_points_outside(&mesh, &small, 20, 1) > 0);
+    }
 
     #[test]
     fn refine_covers_the_triangle_exactly() {
@@ -470,6 +672,7 @@ mod tests {
         let settings = FitSettings {
             tolerance: 0.004,
             excess_samples: 200,
+            excess_spacing: 1e-3,
             ..FitSettings::default()
         };
         let fit = fit_mesh(&mesh, &settings).expect("fit");
@@ -484,6 +687,14 @@ mod tests {
             "excess {}",
             fit.worst_excess
         );
+        assert!(fit.excess_bound <= settings.tolerance + 1e-9);
+        // The measure is honest: the spheres do reach out, close to the allowed excess.
+        assert!(
+            fit.worst_excess > 0.5 * settings.tolerance,
+            "{}",
+            fit.worst_excess
+        );
+        assert_eq!(surface_points_outside(&mesh, &fit.spheres, 200, 3), 0);
         assert!(fit.spheres.len() < 600, "{} spheres", fit.spheres.len());
     }
 }

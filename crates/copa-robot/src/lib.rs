@@ -6,7 +6,8 @@
 //!   kinematics of the tip and of every link, the geometric Jacobian and the manipulability;
 //! - [`IkSolver`]: inverse kinematics for a full pose (damped least squares with joint limits and
 //!   seeded random restarts within a time or try budget), returning an [`IkReport`];
-//! - [`fit`]: fitting conservative spheres to link meshes (`copa robot fit-collision`);
+//! - [`fit`]: fitting conservative spheres to link meshes (`copa robot fit-collision`), with the
+//!   excess (how far the spheres reach beyond the mesh) measured densely and bounded;
 //! - [`CollisionSpheres`] and [`SelfCollision`]: the fitted spheres per link and a self-collision
 //!   check that honours the SRDF's disabled pairs ([`Srdf`]).
 //!
@@ -24,7 +25,11 @@
 //! - Joint vectors of a chain hold one value per active joint on the chain (moving, not a mimic),
 //!   base first; mimic joints follow `multiplier * q + offset`.
 //! - IK rotation error is the angle of `R_target R^T`; position error is the distance of the tip
-//!   origins. Randomness (IK restarts) comes from a seed in the settings.
+//!   origins. Randomness (IK restarts) comes from a seed in the settings. IK time budgets run on
+//!   wall-clock time by default and on the thread's CPU time with [`BudgetClock::ThreadCpu`] (as in
+//!   [`IkSettings::trac_ik_protocol`]).
+//! - Collision spheres are in their link's frame; the shipped Panda set reaches at most 2.5 mm
+//!   beyond Franka's collision meshes at the fine level (25 mm at the coarse level).
 //!
 //! ## Example
 //! ```
@@ -63,6 +68,7 @@ pub mod fit;
 mod ik;
 pub mod mesh;
 mod model;
+mod sample;
 mod srdf;
 mod trig;
 
@@ -71,7 +77,7 @@ pub use collision::{
     CollisionSpheres, Contact, LinkSpheres, SelfCollision, SelfCollisionReport, Sphere,
 };
 pub use error::{Result, RobotError};
-pub use ik::{IkMode, IkReport, IkSettings, IkSolver, IkStatus};
+pub use ik::{BudgetClock, IkMode, IkReport, IkSettings, IkSolver, IkStatus};
 pub use model::{CollisionElement, Joint, JointKind, JointLimits, Link, Mimic, Robot, Shape};
 pub use srdf::{DisabledPair, Group, GroupState, Srdf};
 pub use trig::sin_cos;

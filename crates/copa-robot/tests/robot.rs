@@ -362,6 +362,7 @@ fn shipped_spheres_contain_every_official_mesh_vertex() {
     };
     let robot = panda();
     let mut worst_reported = 0.0f64;
+    let mut worst_bound = 0.0f64;
     let mut checked = 0;
     for link in robot.links() {
         for c in &link.collision {
@@ -372,6 +373,18 @@ fn shipped_spheres_contain_every_official_mesh_vertex() {
             let mesh =
                 TriMesh::from_stl_file(&dir.join("meshes-collision").join(name)).expect("mesh");
             let ls = spheres.link(&link.name).expect("link has spheres");
+            // Beyond the vertices: seeded random points on every triangle.
+            let mut posed = TriMesh::default();
+            posed.append(&mesh, &c.link_from_shape);
+            for level in [&ls.spheres, &ls.coarse] {
+                assert_eq!(
+                    copa_robot::fit::surface_points_outside(&posed, level, 50, 1),
+                    0,
+                    "{}: surface points outside",
+                    link.name
+                );
+            }
+            worst_bound = worst_bound.max(ls.excess_bound);
             for level in [&ls.spheres, &ls.coarse] {
                 for v in &mesh.vertices {
                     let p = c.link_from_shape * v;
@@ -392,8 +405,12 @@ fn shipped_spheres_contain_every_official_mesh_vertex() {
         worst_reported <= spheres.tolerance + 1e-5,
         "{worst_reported}"
     );
+    // The guaranteed bound holds too, and the fine level is tighter than the 3 mm clearance of
+    // the closest benchmark goals.
+    assert!(worst_bound <= spheres.tolerance + 1e-5, "{worst_bound}");
+    assert!(spheres.tolerance < 0.003, "{}", spheres.tolerance);
     println!(
-        "{} fine spheres, worst excess {worst_reported:.4} m over {} links",
+        "{} fine spheres, worst excess {worst_reported:.4} m (bound {worst_bound:.4}) over {} links",
         spheres.sphere_count(),
         spheres.links.len()
     );
@@ -622,4 +639,101 @@ fn prismatic_and_mimic_joints_on_a_chain() {
             assert!((j[(r + 3, k)] - v[r]).abs() < 1e-7);
         }
     }
+}
+
+#[test]
+fn general_axes_and_turned_frames_agree_with_the_tree_poses() {
+    // Axes off the coordinate axes, frames turned by arbitrary and quarter turns, fixed joints in
+    // between and a turned tool: the chain's fast paths against the plain product of the tree.
+    let urdf = r#"<robot name="odd">
+      <link name="base"/><link name="a"/><link name="b"/><link name="c"/><link name="d"/>
+      <link name="e"/><link name="tool"/>
+      <joint name="j1" type="revolute">
+        <parent link="base"/><child link="a"/><origin xyz="0.1 0.2 0.3" rpy="0.3 -0.2 0.1"/>
+        <axis xyz="1 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/>
+      </joint>
+      <joint name="j2" type="revolute">
+        <parent link="a"/><child link="b"/><origin xyz="0 0 0.25" rpy="1.5707963267948966 0 0"/>
+        <axis xyz="0 0 -1"/><limit lower="-3" upper="3" effort="1" velocity="1"/>
+      </joint>
+      <joint name="fixed1" type="fixed">
+        <parent link="b"/><child link="c"/><origin xyz="0.05 -0.02 0.1" rpy="0 1.5707963267948966 0"/>
+      </joint>
+      <joint name="j3" type="prismatic">
+        <parent link="c"/><child link="d"/><origin xyz="0 0.1 0" rpy="0 0 0.4"/>
+        <axis xyz="0.2 -0.5 1"/><limit lower="0" upper="0.3" effort="1" velocity="1"/>
+      </joint>
+      <joint name="j4" type="continuous">
+        <parent link="d"/><child link="e"/><origin xyz="0 0 0.12" rpy="-1.5707963267948966 0 3.141592653589793"/>
+        <axis xyz="0 1 0"/>
+      </joint>
+      <joint name="tool_mount" type="fixed">
+        <parent link="e"/><child link="tool"/><origin xyz="0.01 0.02 0.15" rpy="0 0 -0.7"/>
+      </joint>
+    </robot>"#;
+    let robot = Robot::from_urdf_str(urdf, "odd.urdf").expect("odd robot");
+    let chain = Chain::new(&robot, "base", "tool").expect("chain");
+    assert_eq!(chain.dof(), 4);
+    let mut rng = Pcg64Mcg::seed_from_u64(21);
+    let h = 1e-6;
+    for _ in 0..200 {
+        let q: Vec<f64> = vec![
+            rng.random_range(-3.0..3.0),
+            rng.random_range(-3.0..3.0),
+            rng.random_range(0.0..0.3),
+            rng.random_range(-10.0..10.0),
+        ];
+        let tree = robot.link_poses(&q).expect("tree poses");
+        let tree_of = |name: &str| {
+            let t = tree[robot.link_index(name).expect("link")];
+            iso(
+                t.rotation.to_rotation_matrix().into_inner(),
+                t.translation.vector,
+            )
+        };
+        assert!(pose_gap(&chain.fk(&q).expect("fk"), &tree_of("tool")) < 1e-12);
+        let links = chain.link_poses(&q).expect("link poses");
+        for (pose, name) in links.iter().zip(chain.link_names()) {
+            assert!(pose_gap(pose, &tree_of(name)) < 1e-12, "{name}");
+        }
+        let j = chain.jacobian(&q).expect("jacobian");
+        for k in 0..4 {
+            let (mut qp, mut qm) = (q.clone(), q.clone());
+            qp[k] += h;
+            qm[k] -= h;
+            let (tp, tm) = (chain.fk(&qp).expect("fk"), chain.fk(&qm).expect("fk"));
+            let w = so3::log(&(tp.rotation * tm.rotation.inverse())) / (2.0 * h);
+            let v = (tp.translation.vector - tm.translation.vector) / (2.0 * h);
+            for r in 0..3 {
+                assert!((j[(r, k)] - w[r]).abs() < 1e-7, "omega row {r} col {k}");
+                assert!((j[(r + 3, k)] - v[r]).abs() < 1e-7, "v row {r} col {k}");
+            }
+        }
+    }
+}
+
+#[test]
+fn ik_budget_on_the_thread_clock_ends_the_search() {
+    let robot = panda();
+    let chain = arm(&robot);
+    let far = IsometryMatrix3::from_parts(Translation3::new(2.0, 0.0, 0.5), Rotation3::identity());
+    for clock in [
+        copa_robot::BudgetClock::ThreadCpu,
+        copa_robot::BudgetClock::Wall,
+    ] {
+        let settings = IkSettings {
+            max_tries: usize::MAX,
+            time_budget: Some(std::time::Duration::from_millis(2)),
+            budget_clock: clock,
+            ..IkSettings::default()
+        };
+        let mut ik = IkSolver::new(chain.clone(), settings).expect("solver");
+        let report = ik.solve(&far, &chain.mid_limits()).expect("solve");
+        assert_eq!(report.status, IkStatus::Timeout, "{clock:?}");
+        assert!(report.tries > 1 && chain.within_limits(&report.q));
+    }
+    assert_eq!(
+        IkSettings::trac_ik_protocol().budget_clock,
+        copa_robot::BudgetClock::ThreadCpu
+    );
 }

@@ -1,0 +1,151 @@
+//! `copa run` end to end on the shipped example with its recorded transcript, and on bad input.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn copa(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_copa"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("copa runs")
+}
+
+fn out_dir(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+const EXAMPLE: [&str; 7] = [
+    "run",
+    "--capture",
+    "fixtures/captures/tabletop",
+    "--instruction",
+    "hammer the nail into the block",
+    "--vlm",
+    "replay:fixtures/vlm/tabletop_pipeline.jsonl",
+];
+
+#[test]
+fn the_readme_example_writes_a_checked_plan() {
+    let out = out_dir("run-example");
+    let o = copa(&[&EXAMPLE[..], &["--out", out.to_str().expect("utf-8")]].concat());
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        stdout.contains("pre-grasp -> grasp -> lift -> P1 -> P2"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("Point 1 is 13 cm above the table surface."),
+        "{stdout}"
+    );
+
+    // plan.json: the grasp, five poses, six exchanges and a trajectory through every pose.
+    let plan = copa_capture::Plan::read(&out.join("plan.json")).expect("plan.json reads");
+    assert_eq!(plan.poses.len(), 5);
+    assert_eq!(plan.vlm_exchanges.len(), 6);
+    let traj = plan.trajectory.expect("a trajectory");
+    assert_eq!(traj.joint_names.len(), 7);
+    assert!(traj.points.len() > 10);
+    assert!(traj.points.windows(2).all(|w| w[1].time_s > w[0].time_s));
+    // The last trajectory point puts the hand on the last pose.
+    let last = traj.points.last().expect("points");
+    let hand = last.hand_position.expect("hand position");
+    let p2 = plan.poses[4].pose.translation;
+    let d: f64 = hand
+        .iter()
+        .zip(p2)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(d < 1e-3, "hand ends {d} m from P2");
+    // Every image the plan names exists.
+    for im in &plan.images {
+        assert!(out.join(&im.path).is_file(), "{} missing", im.path);
+    }
+    // The MCAP opens and holds the plan's scene.
+    let info = copa(&[
+        "capture",
+        "info",
+        out.join("plan.mcap").to_str().expect("utf-8"),
+    ]);
+    assert!(
+        info.status.success(),
+        "{}",
+        String::from_utf8_lossy(&info.stderr)
+    );
+    // The transcript of this run replays itself.
+    assert!(out.join("transcript.jsonl").is_file());
+}
+
+#[test]
+fn json_summary_names_the_grasp_and_times() {
+    let out = out_dir("run-json");
+    let o = copa(
+        &[
+            &EXAMPLE[..],
+            &[
+                "--out",
+                out.to_str().expect("utf-8"),
+                "--json",
+                "--no-motion",
+            ],
+        ]
+        .concat(),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON summary");
+    assert_eq!(v["poses"].as_array().map(Vec::len), Some(5));
+    assert!(v["solve_loss"].as_f64().is_some_and(|l| l < 1e-3));
+    assert!(v["plan_ms"].is_null(), "--no-motion plans nothing");
+}
+
+#[test]
+fn a_missing_capture_is_bad_input() {
+    let out = out_dir("run-missing");
+    let o = copa(&[
+        "run",
+        "--capture",
+        "fixtures/captures/nope",
+        "--instruction",
+        "x",
+        "--vlm",
+        "replay:fixtures/vlm/tabletop_pipeline.jsonl",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("fixtures/captures/nope"), "{err}");
+}
+
+#[test]
+fn a_replay_without_the_question_fails_naming_the_stage() {
+    let out = out_dir("run-other-instruction");
+    let o = copa(&[
+        "run",
+        "--capture",
+        "fixtures/captures/tabletop",
+        "--instruction",
+        "put the book on the block",
+        "--vlm",
+        "replay:fixtures/vlm/tabletop_pipeline.jsonl",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("grasp-object"), "{err}");
+    // What the stage drew is kept for a look.
+    assert!(out.join("images/grasp_objects.png").is_file());
+}
