@@ -3,9 +3,12 @@
 //! Thin wrappers over the Rust crates: numpy arrays in and out (f64 for geometry, f32 depth in metres
 //! with NaN for no reading), Rust errors mapped to the `copa.CopaError` tree, the GIL released during
 //! long computations. Conventions are copa's: SI units, world = robot base frame, optical camera frame,
-//! SE(3) tangents ordered (omega, v), 4x4 homogeneous matrices for poses.
+//! SE(3) tangents ordered (omega, v), 4x4 homogeneous matrices for poses, joint vectors in radians
+//! in the planned chain's joint order (`PlanningScene`, see the `planning` module).
 
 use std::path::PathBuf;
+
+mod planning;
 
 use copa_geom::camera::PinholeCamera;
 use copa_geom::cloud::OrganizedCloud;
@@ -305,12 +308,12 @@ fn read_capture_folder<'py>(
     frame: Option<String>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let f = py
-        .detach(|| {
+        .detach(|| -> Result<_, Box<copa_capture::CaptureError>> {
             let capture = copa_capture::folder::CaptureFolder::open(&path)?;
             let name = frame.unwrap_or_else(|| capture.frames()[0].clone());
-            capture.load(&name)
+            Ok(capture.load(&name)?)
         })
-        .map_err(capture_err)?;
+        .map_err(|e| capture_err(*e))?;
     let (w, h) = (f.rgb.width, f.rgb.height);
     let out = PyDict::new(py);
     out.set_item("frame", &f.name)?;
@@ -347,6 +350,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("CopaError", py.get_type::<CopaError>())?;
     m.add("GeometryError", py.get_type::<GeometryError>())?;
     m.add("CaptureError", py.get_type::<CaptureError>())?;
+    planning::add_errors(m)?;
+    m.add_class::<planning::PyPlanningScene>()?;
     m.add_function(wrap_pyfunction!(se3_exp, m)?)?;
     m.add_function(wrap_pyfunction!(se3_log, m)?)?;
     m.add_function(wrap_pyfunction!(so3_exp, m)?)?;

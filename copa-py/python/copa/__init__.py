@@ -6,12 +6,23 @@ homogeneous matrices named by the frames they map (``world_from_camera``), and S
 are ordered (omega, v).
 
 Errors raised by copa are subclasses of :class:`CopaError`; geometry errors are also ``ValueError``.
+
+Motion planning: :class:`PlanningScene` (also available as ``Checker``) loads a MoveIt
+PlanningScene YAML file or text around copa's Franka Panda and answers ``is_valid(q)``,
+``motion_valid(a, b)``, ``check(q)`` (the links and objects in contact) and
+``plan(start, goals, seed=..., range=..., time_limit=...)`` (RRT-Connect, shortcutting, time
+parameterisation and a final check at 64 samples per radian). Joint vectors are the 7 arm joints
+in radians. Planner errors are :class:`PlanningError`; unreadable or malformed YAML is
+:class:`SceneError`, which is also a ``ValueError``.
 """
 
 from __future__ import annotations
 
 from copa import _native
 from copa._native import (
+    PlanningError,
+    PlanningScene,
+    SceneError,
     __version__,
     depth_to_cloud,
     fit_plane_ransac,
@@ -58,10 +69,17 @@ model_part = _translate(model_part)
 read_capture_folder = _translate(read_capture_folder)
 read_mask = _translate(read_mask)
 
+Checker = PlanningScene
+"""The collision checker and planner of a scene: another name for :class:`PlanningScene`."""
+
 __all__ = [
     "CaptureError",
+    "Checker",
     "CopaError",
     "GeometryError",
+    "PlanningError",
+    "PlanningScene",
+    "SceneError",
     "__version__",
     "depth_to_cloud",
     "fit_plane_ransac",

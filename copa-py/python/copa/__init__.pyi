@@ -1,4 +1,5 @@
 from pathlib import Path
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -9,6 +10,8 @@ __version__: str
 class CopaError(Exception): ...
 class GeometryError(CopaError, ValueError): ...
 class CaptureError(CopaError, OSError): ...
+class PlanningError(CopaError): ...
+class SceneError(PlanningError, ValueError): ...
 
 def se3_exp(xi: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """exp of an SE(3) tangent (omega, v), shape (6,), as a 4x4 matrix."""
@@ -57,3 +60,62 @@ def read_capture_folder(path: str | Path, frame: str | None = None) -> dict[str,
 
 def read_mask(path: str | Path) -> npt.NDArray[np.bool_]:
     """A mask image (non-zero = set) as an H x W bool array."""
+
+JointVector = npt.NDArray[np.float64] | Sequence[float]
+
+class PlanningScene:
+    """A MoveIt planning scene around copa's Franka Panda (chain panda_link0 -> panda_hand, fingers
+    open at 0.04 m), for collision checks and RRT-Connect. Joint vectors: 7 values in radians."""
+
+    @staticmethod
+    def from_file(path: str | Path) -> PlanningScene:
+        """Reads MoveIt PlanningScene YAML; SceneError names the file, line and field."""
+
+    @staticmethod
+    def from_yaml(text: str, *, name: str = "<scene>") -> PlanningScene:
+        """Parses MoveIt PlanningScene YAML text; ``name`` appears in error messages."""
+
+    @property
+    def dof(self) -> int: ...
+    @property
+    def joint_names(self) -> list[str]: ...
+    @property
+    def lower(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def upper(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def object_ids(self) -> list[str]: ...
+    @property
+    def resolution(self) -> float:
+        """Motion resolution of motion_valid and plan (samples per radian)."""
+
+    def is_valid(self, q: JointVector) -> bool:
+        """Within the joint limits and free of collisions (fast and conservative)."""
+
+    def motion_valid(self, a: JointVector, b: JointVector, *, resolution: float | None = None) -> bool:
+        """The straight joint-space motion a -> b, tested every 1 / resolution radians."""
+
+    def check(self, q: JointVector) -> dict[str, Any]:
+        """valid, status ("valid", "outside_limits", "collision"), links, objects, contacts
+        (first, second, kind) and message."""
+
+    def plan(
+        self,
+        start: JointVector,
+        goals: JointVector | npt.NDArray[np.float64] | Sequence[JointVector],
+        *,
+        seed: int = 0,
+        range: float = 1.0,
+        time_limit: float = 1.0,
+        max_iterations: int = 100000,
+        resolution: float | None = None,
+        rate_hz: float = 100.0,
+        velocity_scale: float = 1.0,
+        acceleration_scale: float = 1.0,
+    ) -> dict[str, Any]:
+        """RRT-Connect, then shortcutting, time parameterisation and a final check at 64 samples
+        per radian: status, solved, message, path (N, 7), raw_path, iterations, nodes,
+        goal_index, planning_time, simplify_time (s), length_before, length_after (rad),
+        contacts, trajectory (times, positions, velocities, accelerations) or None."""
+
+Checker = PlanningScene

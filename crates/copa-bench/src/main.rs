@@ -10,6 +10,7 @@ mod common;
 mod kinematics;
 mod perception;
 mod pipeline;
+mod planning;
 mod solver;
 
 /// The benchmarks by name, with a one-line description.
@@ -23,12 +24,16 @@ const BENCHES: &[(&str, &str)] = &[
         "SE(3) constraint solve: LM on SE(3) vs scipy trust-constr",
     ),
     (
+        "kinematics",
+        "Panda FK, Jacobian and IK vs Pinocchio (same URDF)",
+    ),
+    (
         "pipeline",
         "the whole pipeline on the shipped captures with replayed VLM answers, per stage",
     ),
     (
-        "kinematics",
-        "Panda FK, Jacobian and IK vs Pinocchio (same URDF)",
+        "planning",
+        "RRT-Connect on the 700 MotionBenchMaker Panda problems vs OMPL RRTConnect (same checker)",
     ),
 ];
 
@@ -38,6 +43,7 @@ fn run(name: &str, args: &[String]) -> anyhow::Result<()> {
         "solver" => solver::run(args),
         "kinematics" => kinematics::run(args),
         "perception" => perception::run(args),
+        "planning" => planning::run(args),
         "pipeline" => pipeline::run(args),
         _ => anyhow::bail!("unknown benchmark {name:?}; known: {}", names()),
     }
