@@ -29,6 +29,7 @@ fn main() {
         settings.sampler = copa_plan::Sampler::Halton;
     }
     let mut all = Vec::new();
+    let mut all_simp = Vec::new();
     for fam in families {
         let name = fam
             .file_name()
@@ -73,8 +74,9 @@ fn main() {
             println!("   failed {f}");
         }
         all.extend(times);
+        all_simp.extend(simp);
     }
-    report("all", &mut all, &mut Vec::new());
+    report("all", &mut all, &mut all_simp);
 }
 
 fn report(name: &str, t: &mut [f64], s: &mut [f64]) {

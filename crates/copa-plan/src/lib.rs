@@ -100,8 +100,11 @@ pub struct Plan {
 ///
 /// A planning outcome other than success comes back as the report's status, with no path. A
 /// solved path is simplified, timed within the robot's velocity and acceleration limits (scaled
-/// by the settings) and re-validated at [`VALIDATION_RESOLUTION`]; a failure of that final
-/// check is an error, never an output.
+/// by the settings) and re-validated at [`VALIDATION_RESOLUTION`]. When the path or the
+/// trajectory fails that check (a contact between the samples of the planning resolution), the
+/// search and simplification run once more with motions checked at twice
+/// [`VALIDATION_RESOLUTION`] (the report is then that of the second search); a failure of the
+/// final check is an error, never an output.
 ///
 /// # Errors
 /// [`PlanError::BadSetting`], [`PlanError::WrongDof`], [`PlanError::InvalidTrajectory`].
@@ -111,16 +114,6 @@ pub fn plan(
     goals: &[Vec<f64>],
     settings: &PlannerSettings,
 ) -> Result<Plan> {
-    let report = rrt_connect(checker, start, goals, settings)?;
-    if !report.solved() {
-        return Ok(Plan {
-            report,
-            simplify: None,
-            path: Vec::new(),
-            trajectory: None,
-        });
-    }
-    let (path, simplify_report) = simplify(checker, &report.path, settings);
     let robot = checker.robot();
     let vel: Vec<f64> = robot
         .velocity_limits()
@@ -132,15 +125,56 @@ pub fn plan(
         .iter()
         .map(|a| a * settings.acceleration_scale)
         .collect();
-    validate_path(checker, &path, VALIDATION_RESOLUTION)?;
-    let trajectory = time_parameterize(
-        &path,
-        robot.chain().joint_names(),
-        &vel,
-        &acc,
-        settings.rate_hz,
-    )?;
-    validate_trajectory(checker, &trajectory, VALIDATION_RESOLUTION)?;
+    // The second attempt checks motions at twice the validation resolution, so that a contact
+    // between the samples of the planning resolution is found while planning.
+    let fine = PlannerSettings {
+        resolution: settings.resolution.max(2.0 * VALIDATION_RESOLUTION),
+        ..settings.clone()
+    };
+    let attempts: &[&PlannerSettings] = if fine.resolution > settings.resolution {
+        &[settings, &fine]
+    } else {
+        &[settings]
+    };
+    let mut outcome = None;
+    for (k, attempt) in attempts.iter().enumerate() {
+        let report = rrt_connect(checker, start, goals, attempt)?;
+        if !report.solved() {
+            return Ok(Plan {
+                report,
+                simplify: None,
+                path: Vec::new(),
+                trajectory: None,
+            });
+        }
+        let (path, simplify_report) = simplify(checker, &report.path, attempt);
+        let checked = validate_path(checker, &path, VALIDATION_RESOLUTION).and_then(|()| {
+            let trajectory = time_parameterize(
+                &path,
+                robot.chain().joint_names(),
+                &vel,
+                &acc,
+                settings.rate_hz,
+            )?;
+            validate_trajectory(checker, &trajectory, VALIDATION_RESOLUTION)?;
+            Ok(trajectory)
+        });
+        match checked {
+            Ok(trajectory) => {
+                outcome = Some((report, simplify_report, path, trajectory));
+                break;
+            }
+            Err(e) if k + 1 == attempts.len() => return Err(e),
+            Err(_) => {}
+        }
+    }
+    let Some((report, simplify_report, path, trajectory)) = outcome else {
+        return Err(PlanError::InvalidTrajectory {
+            segment: 0,
+            fraction: 0.0,
+            detail: "no attempt was made".into(),
+        });
+    };
     Ok(Plan {
         report,
         simplify: Some(simplify_report),

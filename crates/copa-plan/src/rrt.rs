@@ -46,7 +46,8 @@ pub struct PlannerSettings {
     /// Goals within this distance outside a joint limit (radians) are moved onto the limit;
     /// beyond it they are reported as [`PlanStatus::GoalOutsideLimits`].
     pub goal_limit_tolerance: f64,
-    /// Random shortcut attempts of [`crate::simplify`].
+    /// Most random shortcut attempts of [`crate::simplify`] (it stops sooner after a run of
+    /// attempts without gain).
     pub shortcut_attempts: usize,
     /// Sampling rate of the time-parameterised trajectory (Hz).
     pub rate_hz: f64,
@@ -270,16 +271,23 @@ impl PlanReport {
 struct Tree {
     dof: usize,
     q: Vec<f64>,
+    /// The nodes again in f32, [`LANES`] values each (zero padded), for the nearest-neighbour
+    /// scan; empty when the chain has more joints than that.
+    q32: Vec<f32>,
     parent: Vec<u32>,
     /// For goal trees, which goal each root is.
     root_goal: Vec<u32>,
 }
+
+/// Stride of the f32 node copies (the Panda's 7 joints fit in one).
+const LANES: usize = 8;
 
 impl Tree {
     fn new(dof: usize) -> Self {
         Self {
             dof,
             q: Vec::with_capacity(dof * 256),
+            q32: Vec::with_capacity(if dof <= LANES { LANES * 256 } else { 0 }),
             parent: Vec::with_capacity(256),
             root_goal: Vec::new(),
         }
@@ -292,11 +300,40 @@ impl Tree {
     }
     fn push(&mut self, q: &[f64], parent: u32) -> usize {
         self.q.extend_from_slice(q);
+        if self.dof <= LANES {
+            let mut row = [0.0f32; LANES];
+            for (r, x) in row.iter_mut().zip(q) {
+                *r = *x as f32;
+            }
+            self.q32.extend_from_slice(&row);
+        }
         self.parent.push(parent);
         self.parent.len() - 1
     }
+    /// The node closest to `x` (the first of equals): a linear scan over the f32 copies, which
+    /// the compiler vectorises, or over the f64 nodes for long chains.
     fn nearest(&self, x: &[f64]) -> usize {
         let mut best = 0;
+        if self.dof <= LANES {
+            let mut t = [0.0f32; LANES];
+            for (r, v) in t.iter_mut().zip(x) {
+                *r = *v as f32;
+            }
+            let mut best_d = f32::INFINITY;
+            for (i, n) in self.q32.chunks_exact(LANES).enumerate() {
+                let mut e = [0.0f32; LANES];
+                for k in 0..LANES {
+                    let d = n[k] - t[k];
+                    e[k] = d * d;
+                }
+                let d = (e[0] + e[4]) + (e[1] + e[5]) + ((e[2] + e[6]) + (e[3] + e[7]));
+                if d < best_d {
+                    best_d = d;
+                    best = i;
+                }
+            }
+            return best;
+        }
         let mut best_d = f64::INFINITY;
         for (i, n) in self.q.chunks_exact(self.dof).enumerate() {
             let mut d = 0.0;
@@ -376,8 +413,10 @@ impl Search<'_> {
         }
     }
 
-    fn grow(&mut self, tree: &mut Tree, target: &[f64]) -> Grow {
-        let n = tree.nearest(target);
+    /// Extends `tree` by one step toward `target` from its nearest node, or from node `from`
+    /// when given (the node the previous step of a connect added, which lies on the way).
+    fn grow(&mut self, tree: &mut Tree, target: &[f64], from: Option<usize>) -> Grow {
+        let n = from.unwrap_or_else(|| tree.nearest(target));
         let from = tree.node(n);
         let d = distance(from, target);
         let reach = d <= self.settings.range;
@@ -494,16 +533,19 @@ fn run_search(
         }
         iterations += 1;
         s.sample(&mut sample);
-        let new = match s.grow(&mut ta, &sample) {
+        let new = match s.grow(&mut ta, &sample, None) {
             Grow::Trapped => None,
             Grow::Advanced(i) | Grow::Reached(i) => Some(i),
         };
         if let Some(ia) = new {
             target.copy_from_slice(ta.node(ia));
+            // Connect: the first step from the nearest node, the next ones straight on from the
+            // node just added.
+            let mut from = None;
             loop {
-                match s.grow(&mut tb, &target) {
+                match s.grow(&mut tb, &target, from) {
                     Grow::Trapped => break,
-                    Grow::Advanced(_) => {}
+                    Grow::Advanced(i) => from = Some(i),
                     Grow::Reached(ib) => {
                         found = Some(if a_is_start { (ia, ib) } else { (ib, ia) });
                         break;

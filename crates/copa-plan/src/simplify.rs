@@ -1,6 +1,9 @@
 //! Path simplification: vertex reduction (each waypoint joined straight to the farthest later
-//! waypoint it can reach) and seeded random partial shortcuts between points inside two
-//! segments, which also smooth the path's corners. Every change keeps valid motions only.
+//! waypoint it can reach, farthest first) and a bounded number of seeded random partial
+//! shortcuts between points inside two segments, which also smooth the path's corners.
+//! Shortcutting stops after a run of attempts without gain, candidates that would save less
+//! than a milliradian are not checked, and the final reduction runs only when a shortcut
+//! changed the path. Every change keeps valid motions only.
 
 use std::time::{Duration, Instant};
 
@@ -8,7 +11,7 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use serde::{Serialize, Serializer};
 
-use crate::checker::{Checker, distance};
+use crate::checker::{CheckScratch, Checker, distance};
 use crate::rrt::PlannerSettings;
 
 /// What [`simplify`] did.
@@ -33,21 +36,44 @@ fn secs<S: Serializer>(d: &Duration, s: S) -> std::result::Result<S::Ok, S::Erro
     s.serialize_f64(d.as_secs_f64())
 }
 
+/// `out[k]`: the length of the path from waypoint 0 to waypoint `k`.
+fn cumulative(path: &[Vec<f64>]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(path.len());
+    let mut acc = 0.0;
+    out.push(0.0);
+    for w in path.windows(2) {
+        acc += distance(&w[0], &w[1]);
+        out.push(acc);
+    }
+    out
+}
+
 /// The joint-space length of a path (radians).
 #[must_use]
 pub fn path_length(path: &[Vec<f64>]) -> f64 {
     path.windows(2).map(|w| distance(&w[0], &w[1])).sum()
 }
 
+/// Consecutive random shortcut attempts without a gain after which shortcutting stops.
+const PATIENCE: usize = 12;
+
+/// Shortcuts that shorten the path by less than this (radians) are not worth their check.
+const MIN_GAIN: f64 = 1e-3;
+
 /// Vertex reduction: joins each waypoint to the farthest later one reachable in a straight
-/// valid motion. Returns the number of removed waypoints.
-fn reduce(checker: &Checker, path: &mut Vec<Vec<f64>>, resolution: f64) -> usize {
+/// valid motion (the farthest is tried first). Returns the number of removed waypoints.
+fn reduce(
+    checker: &Checker,
+    path: &mut Vec<Vec<f64>>,
+    resolution: f64,
+    scratch: &mut CheckScratch,
+) -> usize {
     let before = path.len();
     let mut i = 0;
     while i + 2 < path.len() {
         let mut j = path.len() - 1;
         while j > i + 1 {
-            if checker.motion_valid_at(&path[i], &path[j], resolution) {
+            if checker.motion_valid_with(&path[i], &path[j], resolution, scratch) {
                 path.drain(i + 1..j);
                 break;
             }
@@ -58,8 +84,10 @@ fn reduce(checker: &Checker, path: &mut Vec<Vec<f64>>, resolution: f64) -> usize
     before - path.len()
 }
 
-fn lerp(a: &[f64], b: &[f64], t: f64) -> Vec<f64> {
-    a.iter().zip(b).map(|(x, y)| x + (y - x) * t).collect()
+fn lerp_into(out: &mut [f64], a: &[f64], b: &[f64], t: f64) {
+    for ((o, x), y) in out.iter_mut().zip(a).zip(b) {
+        *o = x + (y - x) * t;
+    }
 }
 
 /// Shortens a valid path; the result starts and ends at the same configurations and every
@@ -76,12 +104,21 @@ pub fn simplify(
     let res = settings.resolution;
     let mut shortcuts = 0;
     if p.len() > 2 {
-        shortcuts += reduce(checker, &mut p, res);
+        let mut scratch = CheckScratch::default();
+        shortcuts += reduce(checker, &mut p, res, &mut scratch);
         let mut rng = Pcg64Mcg::seed_from_u64(settings.seed ^ 0x5348_4f52_5443_5554);
+        let dof = p[0].len();
+        let mut a = vec![0.0; dof];
+        let mut b = vec![0.0; dof];
+        // Prefix sums of segment lengths: the length between two waypoints in O(1).
+        let mut cum = cumulative(&p);
+        let mut idle = 0;
+        let mut random_hits = 0;
         for _ in 0..settings.shortcut_attempts {
-            if p.len() < 3 {
+            if p.len() < 3 || idle >= PATIENCE {
                 break;
             }
+            idle += 1;
             let segs = p.len() - 1;
             let s1 = rng.random_range(0..segs);
             let s2 = rng.random_range(0..segs);
@@ -91,24 +128,24 @@ pub fn simplify(
             }
             let t1: f64 = rng.random();
             let t2: f64 = rng.random();
-            let a = lerp(&p[s1], &p[s1 + 1], t1);
-            let b = lerp(&p[s2], &p[s2 + 1], t2);
-            let old =
-                distance(&a, &p[s1 + 1]) + path_length(&p[s1 + 1..=s2]) + distance(&p[s2], &b);
-            if distance(&a, &b) + 1e-9 >= old {
+            lerp_into(&mut a, &p[s1], &p[s1 + 1], t1);
+            lerp_into(&mut b, &p[s2], &p[s2 + 1], t2);
+            let old = distance(&a, &p[s1 + 1]) + (cum[s2] - cum[s1 + 1]) + distance(&p[s2], &b);
+            if distance(&a, &b) + MIN_GAIN >= old {
                 continue;
             }
-            if checker.motion_valid_at(&a, &b, res) {
-                let mut next = Vec::with_capacity(p.len() + 2);
-                next.extend_from_slice(&p[..=s1]);
-                next.push(a);
-                next.push(b);
-                next.extend_from_slice(&p[s2 + 1..]);
-                p = next;
+            if checker.motion_valid_with(&a, &b, res, &mut scratch) {
+                // p[s1 + 1..=s2] becomes [a, b].
+                p.splice(s1 + 1..=s2, [a.clone(), b.clone()]);
+                cum = cumulative(&p);
                 shortcuts += 1;
+                random_hits += 1;
+                idle = 0;
             }
         }
-        shortcuts += reduce(checker, &mut p, res);
+        if random_hits > 0 {
+            shortcuts += reduce(checker, &mut p, res, &mut scratch);
+        }
         // Drop repeated waypoints left by shortcuts at segment ends.
         p.dedup_by(|b, a| distance(a, b) < 1e-12);
     }

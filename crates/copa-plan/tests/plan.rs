@@ -782,3 +782,39 @@ fn motion_bench_maker_problems_are_solved() {
         assert_eq!(again, result.path, "simplification is seeded");
     }
 }
+
+/// Problems whose seed-1 path at 32 samples per radian has a contact between its samples (found
+/// by the 1/64 rad re-check): `plan` must still return a path that passes that check.
+#[test]
+fn plan_returns_paths_valid_at_the_validation_resolution() {
+    let problems = match mbm_problems() {
+        Ok(p) => p,
+        Err(reason) => {
+            println!("SKIP plan_returns_paths_valid_at_the_validation_resolution: {reason}");
+            return;
+        }
+    };
+    let settings = PlannerSettings {
+        seed: 1,
+        max_time: Duration::from_secs(20),
+        ..PlannerSettings::default()
+    };
+    for (family, i) in [("table_pick_panda", 11), ("box_panda", 11)] {
+        let dir = problems.join(family);
+        let scene = copa_plan::load_scene(dir.join(format!("scene{i:04}.yaml"))).expect("scene");
+        let request =
+            copa_plan::load_request(dir.join(format!("request{i:04}.yaml"))).expect("request");
+        let robot = panda();
+        let start = request.start_arm(robot.chain()).expect("start");
+        let goals = request.goal_configs(robot.chain()).expect("goals");
+        let checker = Checker::from_scene(&scene, robot).expect("checker");
+        let result = plan(&checker, &start, &goals, &settings).expect("plan");
+        assert!(
+            result.report.solved(),
+            "{family} {i}: {}",
+            result.report.status
+        );
+        validate_path(&checker, &result.path, VALIDATION_RESOLUTION).expect("valid at 1/64 rad");
+        assert_eq!(result.path.first(), Some(&start));
+    }
+}
