@@ -29,7 +29,9 @@ use crate::view::View;
 pub struct ExecutionSettings {
     /// The planner (seed, range, budgets, trajectory rate and scaling).
     pub planner: PlannerSettings,
-    /// Inverse kinematics (tolerances, tries, time budget).
+    /// Inverse kinematics (tolerances, tries, time budget). The first solution found from the
+    /// previous configuration is taken when it is collision-free; otherwise the whole budget is
+    /// spent collecting distinct solutions and the nearest free one is taken.
     pub ik: IkSettings,
     /// Side of the voxels the view's points become, metres.
     pub voxel_size: f64,
@@ -48,7 +50,7 @@ impl Default for ExecutionSettings {
         ExecutionSettings {
             planner: PlannerSettings::default(),
             ik: IkSettings {
-                mode: IkMode::NearestToSeed,
+                mode: IkMode::FirstFound,
                 max_tries: 200,
                 ..IkSettings::default()
             },
@@ -301,9 +303,24 @@ pub fn plan_execution(
             pose.translation,
             pose.rotation.to_rotation_matrix(),
         );
-        let report = ik
+        let mut report = ik
             .solve(&target, &seed)
             .map_err(|e| component(Stage::Ik, e))?;
+        if settings.ik.mode == IkMode::FirstFound
+            && !(report.converged() && checker.is_valid(&report.q))
+        {
+            // The first solution collides (or none was found): collect the others.
+            ik.set_settings(IkSettings {
+                mode: IkMode::NearestToSeed,
+                ..settings.ik.clone()
+            })
+            .map_err(|e| component(Stage::Ik, e))?;
+            report = ik
+                .solve(&target, &seed)
+                .map_err(|e| component(Stage::Ik, e))?;
+            ik.set_settings(settings.ik.clone())
+                .map_err(|e| component(Stage::Ik, e))?;
+        }
         let mut candidates: Vec<Vec<f64>> = report.solutions.clone();
         if report.converged() && !candidates.contains(&report.q) {
             candidates.push(report.q.clone());

@@ -105,6 +105,8 @@ pub struct GraspOutcome {
     /// The object-level segmentation and marks of the view (reused by the motion module when it
     /// looks at the same view).
     pub objects: ObjectMarks,
+    /// The grasped object's part marks (coarse-to-fine grounding), reused likewise.
+    pub parts: Option<crate::grounding::PartMarks>,
 }
 
 impl GraspOutcome {
@@ -143,6 +145,7 @@ pub fn task_oriented_grasp<V: Vlm>(
         &settings.som,
         Stage::GraspObject,
     )?;
+    let mut object_parts = None;
     let (object, part, part_mask) = if settings.coarse_to_fine {
         let object = ask_object(vlm, instruction, &objects, trace)?;
         trace.time(Stage::GraspObject, t);
@@ -177,6 +180,7 @@ pub fn task_oriented_grasp<V: Vlm>(
             .mask(part)
             .ok_or_else(|| missing_mark(Stage::GraspPart, part))?
             .clone();
+        object_parts = Some(parts);
         trace.time(Stage::GraspPart, t);
         (object, part, mask)
     } else {
@@ -277,6 +281,7 @@ pub fn task_oriented_grasp<V: Vlm>(
         pre_grasp,
         lift,
         objects,
+        parts: object_parts,
     })
 }
 

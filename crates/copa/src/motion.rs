@@ -307,14 +307,17 @@ fn ground_task_elements<V: Vlm>(
             if objects.get(object).is_none() {
                 return Err(missing_mark(Stage::TaskParts, object));
             }
-            let parts = part_marks(
-                view,
-                objects.pieces_of(object),
-                &g.parts,
-                &g.som,
-                g.crop_margin,
-                Stage::TaskParts,
-            )?;
+            let parts = match (&grasp.parts, same_view && object == grasp.object) {
+                (Some(p), true) => p.clone(),
+                _ => part_marks(
+                    view,
+                    objects.pieces_of(object),
+                    &g.parts,
+                    &g.som,
+                    g.crop_margin,
+                    Stage::TaskParts,
+                )?,
+            };
             let file = format!("task_parts_{object}.png");
             let image = png_image(&parts.image)?;
             trace.image(Stage::TaskParts, file.clone(), parts.image.clone());

@@ -101,12 +101,24 @@ impl Trace {
     }
 }
 
-/// PNG bytes of an image, as sent to the model.
+/// PNG bytes of an image, as sent to the model (transcripts record their SHA-256).
 pub(crate) fn png_image(img: &image::RgbImage) -> Result<Image, PipelineError> {
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut bytes, image::ImageFormat::Png)
-        .map_err(|e| PipelineError::component(Stage::Output, format!("encoding a PNG: {e}")))?;
-    Ok(Image::new(MediaType::Png, bytes.into_inner()))
+    use image::ImageEncoder;
+    // Fast compression: the model reads pixels, and the default level costs milliseconds per image.
+    let mut bytes = Vec::new();
+    image::codecs::png::PngEncoder::new_with_quality(
+        &mut bytes,
+        image::codecs::png::CompressionType::Fast,
+        image::codecs::png::FilterType::Sub,
+    )
+    .write_image(
+        img.as_raw(),
+        img.width(),
+        img.height(),
+        image::ExtendedColorType::Rgb8,
+    )
+    .map_err(|e| PipelineError::component(Stage::Output, format!("encoding a PNG: {e}")))?;
+    Ok(Image::new(MediaType::Png, bytes))
 }
 
 /// Asks a question, records the exchange in the trace, and maps failures to the stage.
