@@ -1,19 +1,9 @@
 //! `copa capture info` and `copa capture convert` on the shipped fixtures and on bad input.
 
 use std::path::PathBuf;
-use std::process::Command;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn copa(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_copa"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("copa runs")
-}
+mod common;
+use common::{copa, root};
 
 fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()

@@ -1,19 +1,7 @@
 //! The `copa` binary on the shipped example capture and on bad input.
 
-use std::path::PathBuf;
-use std::process::Command;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn copa(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_copa"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("copa runs")
-}
+mod common;
+use common::copa;
 
 fn angle_deg(a: &[f64], b: &[f64]) -> f64 {
     let dot: f64 = a.iter().zip(b).map(|(x, y)| x * y).sum();

@@ -1,19 +1,9 @@
 //! `copa robot ...` on the shipped Panda and on small descriptions written by the tests.
 
 use std::path::PathBuf;
-use std::process::Command;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn copa(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_copa"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("copa runs")
-}
+mod common;
+use common::copa;
 
 fn scratch(name: &str) -> PathBuf {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);

@@ -1,19 +1,9 @@
 //! `copa run` end to end on the shipped example with its recorded transcript, and on bad input.
 
 use std::path::PathBuf;
-use std::process::Command;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn copa(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_copa"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("copa runs")
-}
+mod common;
+use common::copa;
 
 fn out_dir(name: &str) -> PathBuf {
     let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);

@@ -1,19 +1,10 @@
 //! `copa solve` on the shipped task examples and on bad input.
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn copa(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_copa"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("copa runs")
-}
+mod common;
+use common::copa;
 
 fn solve(task: &str, constraints_ext: &str, extra: &[&str]) -> Output {
     let el = format!("fixtures/constraints/{task}.elements.json");

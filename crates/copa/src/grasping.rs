@@ -16,7 +16,7 @@ use copa_vlm::{Blocking, Vlm, prompts};
 use nalgebra::{Isometry3, Translation3, Vector3};
 
 use crate::error::{PipelineError, Stage};
-use crate::grounding::{GroundingSettings, ObjectMarks, object_marks, part_marks};
+use crate::grounding::{GroundingSettings, ObjectMarks, PartMarks, object_marks, part_marks};
 use crate::trace::{Trace, ask, png_image};
 use crate::view::View;
 
@@ -161,25 +161,14 @@ pub fn task_oriented_grasp<V: Vlm>(
             settings.crop_margin,
             Stage::GraspPart,
         )?;
-        let file = format!("grasp_parts_{object}.png");
-        let image = png_image(&parts.image)?;
-        trace.image(Stage::GraspPart, file.clone(), parts.image.clone());
-        let q = prompts::grasp_part(
+        let (part, mask) = ask_grasp_part(
+            vlm,
+            trace,
             instruction,
             &format!("object {object}"),
-            &image,
-            count(parts.parts.len()),
-        )
-        .map_err(|source| PipelineError::Vlm {
-            stage: Stage::GraspPart,
-            source,
-        })?;
-        let answer = ask(vlm, trace, Stage::GraspPart, &q, &[file])?;
-        let part = first_label(&answer.labels, Stage::GraspPart)?;
-        let mask = parts
-            .mask(part)
-            .ok_or_else(|| missing_mark(Stage::GraspPart, part))?
-            .clone();
+            &parts,
+            format!("grasp_parts_{object}.png"),
+        )?;
         object_parts = Some(parts);
         trace.time(Stage::GraspPart, t);
         (object, part, mask)
@@ -194,25 +183,14 @@ pub fn task_oriented_grasp<V: Vlm>(
             f64::INFINITY,
             Stage::GraspPart,
         )?;
-        let file = "grasp_parts_all.png".to_owned();
-        let image = png_image(&parts.image)?;
-        trace.image(Stage::GraspPart, file.clone(), parts.image.clone());
-        let q = prompts::grasp_part(
+        let (part, mask) = ask_grasp_part(
+            vlm,
+            trace,
             instruction,
             "the object to grasp",
-            &image,
-            count(parts.parts.len()),
-        )
-        .map_err(|source| PipelineError::Vlm {
-            stage: Stage::GraspPart,
-            source,
-        })?;
-        let answer = ask(vlm, trace, Stage::GraspPart, &q, &[file])?;
-        let part = first_label(&answer.labels, Stage::GraspPart)?;
-        let mask = parts
-            .mask(part)
-            .ok_or_else(|| missing_mark(Stage::GraspPart, part))?
-            .clone();
+            &parts,
+            "grasp_parts_all.png".to_owned(),
+        )?;
         let object = objects
             .marks
             .iter()
@@ -283,6 +261,33 @@ pub fn task_oriented_grasp<V: Vlm>(
         objects,
         parts: object_parts,
     })
+}
+
+/// Asks which part to grasp on a part-level image (written to the trace as `file`); the chosen
+/// mark and its full-image mask.
+fn ask_grasp_part<V: Vlm>(
+    vlm: &Blocking<V>,
+    trace: &mut Trace,
+    instruction: &str,
+    object: &str,
+    parts: &PartMarks,
+    file: String,
+) -> Result<(usize, Mask), PipelineError> {
+    let image = png_image(&parts.image)?;
+    trace.image(Stage::GraspPart, file.clone(), parts.image.clone());
+    let q = prompts::grasp_part(instruction, object, &image, count(parts.parts.len())).map_err(
+        |source| PipelineError::Vlm {
+            stage: Stage::GraspPart,
+            source,
+        },
+    )?;
+    let answer = ask(vlm, trace, Stage::GraspPart, &q, &[file])?;
+    let part = first_label(&answer.labels, Stage::GraspPart)?;
+    let mask = parts
+        .mask(part)
+        .ok_or_else(|| missing_mark(Stage::GraspPart, part))?
+        .clone();
+    Ok((part, mask))
 }
 
 /// Asks which object to grasp on the object-level image.

@@ -318,26 +318,14 @@ fn ground_task_elements<V: Vlm>(
                     Stage::TaskParts,
                 )?,
             };
-            let file = format!("task_parts_{object}.png");
-            let image = png_image(&parts.image)?;
-            trace.image(Stage::TaskParts, file.clone(), parts.image.clone());
-            let q = prompts::task_parts(
+            let picked = ask_task_parts(
+                vlm,
+                trace,
                 instruction,
                 &format!("object {object}"),
-                &image,
-                count(parts.parts.len()),
-            )
-            .map_err(|source| PipelineError::Vlm {
-                stage: Stage::TaskParts,
-                source,
-            })?;
-            let answer = ask(vlm, trace, Stage::TaskParts, &q, &[file])?;
-            let picked: Vec<usize> = answer.labels.iter().map(|&l| l as usize).collect();
-            for &p in &picked {
-                if parts.mask(p).is_none() {
-                    return Err(missing_mark(Stage::TaskParts, p));
-                }
-            }
+                &parts,
+                format!("task_parts_{object}.png"),
+            )?;
             chosen.push((object, picked, parts));
         }
     } else {
@@ -351,24 +339,17 @@ fn ground_task_elements<V: Vlm>(
             f64::INFINITY,
             Stage::TaskParts,
         )?;
-        let file = "task_parts_all.png".to_owned();
-        let image = png_image(&parts.image)?;
-        trace.image(Stage::TaskParts, file.clone(), parts.image.clone());
-        let q = prompts::task_parts(
+        let picked = ask_task_parts(
+            vlm,
+            trace,
             instruction,
             &format!("the scene (the robot holds {grasped_desc})"),
-            &image,
-            count(parts.parts.len()),
-        )
-        .map_err(|source| PipelineError::Vlm {
-            stage: Stage::TaskParts,
-            source,
-        })?;
-        let answer = ask(vlm, trace, Stage::TaskParts, &q, &[file])?;
+            &parts,
+            "task_parts_all.png".to_owned(),
+        )?;
         // Each chosen part belongs to the object it overlaps most.
         let mut by_object: Vec<(usize, Vec<usize>)> = Vec::new();
-        for &l in &answer.labels {
-            let p = l as usize;
+        for p in picked {
             let mask = parts
                 .mask(p)
                 .ok_or_else(|| missing_mark(Stage::TaskParts, p))?;
@@ -426,6 +407,32 @@ fn ground_task_elements<V: Vlm>(
         });
     }
     Ok(elements)
+}
+
+/// Asks which parts matter on a part-level image (written to the trace as `file`); the chosen
+/// marks, each checked to be on the image.
+fn ask_task_parts<V: Vlm>(
+    vlm: &Blocking<V>,
+    trace: &mut Trace,
+    instruction: &str,
+    object: &str,
+    parts: &crate::grounding::PartMarks,
+    file: String,
+) -> Result<Vec<usize>, PipelineError> {
+    let image = png_image(&parts.image)?;
+    trace.image(Stage::TaskParts, file.clone(), parts.image.clone());
+    let q = prompts::task_parts(instruction, object, &image, count(parts.parts.len())).map_err(
+        |source| PipelineError::Vlm {
+            stage: Stage::TaskParts,
+            source,
+        },
+    )?;
+    let answer = ask(vlm, trace, Stage::TaskParts, &q, &[file])?;
+    let picked: Vec<usize> = answer.labels.iter().map(|&l| l as usize).collect();
+    if let Some(&p) = picked.iter().find(|&&p| parts.mask(p).is_none()) {
+        return Err(missing_mark(Stage::TaskParts, p));
+    }
+    Ok(picked)
 }
 
 /// One line per element for the constraint prompt.

@@ -45,20 +45,18 @@ fn hammer_task() -> OracleTask {
     }
 }
 
+/// Runs the pipeline on the example view with the oracle answering for the hammer task.
+fn hammer_run(view: &View, settings: &PipelineSettings, instruction: &str) -> copa::Run {
+    let vlm = oracle(view, &settings.grasp, truth(), hammer_task()).expect("oracle");
+    let vlm = Blocking::new(vlm).expect("runtime");
+    run(&vlm, instruction, view, view, settings).unwrap_or_else(|f| explain(f))
+}
+
 #[test]
 fn hammer_the_nail_end_to_end() {
     let view = view();
     let settings = PipelineSettings::seeded(7);
-    let vlm = oracle(&view, &settings.grasp, truth(), hammer_task()).expect("oracle");
-    let vlm = Blocking::new(vlm).expect("runtime");
-    let r = run(
-        &vlm,
-        "hammer the nail into the block",
-        &view,
-        &view,
-        &settings,
-    )
-    .unwrap_or_else(|f| explain(f));
+    let r = hammer_run(&view, &settings, "hammer the nail into the block");
 
     // For a person to look at: the run's images next to the test binaries.
     r.trace
@@ -159,18 +157,7 @@ fn hammer_the_nail_end_to_end() {
 fn same_seed_same_plan() {
     let view = view();
     let settings = PipelineSettings::seeded(3);
-    let once = || {
-        let vlm = oracle(&view, &settings.grasp, truth(), hammer_task()).expect("oracle");
-        let vlm = Blocking::new(vlm).expect("runtime");
-        run(
-            &vlm,
-            "hammer the nail into the block",
-            &view,
-            &view,
-            &settings,
-        )
-        .unwrap_or_else(|f| explain(f))
-    };
+    let once = || hammer_run(&view, &settings, "hammer the nail into the block");
     let (a, b) = (once(), once());
     let pa: Vec<_> = a.poses().into_iter().map(|(_, p, _)| p).collect();
     let pb: Vec<_> = b.poses().into_iter().map(|(_, p, _)| p).collect();
@@ -200,9 +187,7 @@ fn a_mark_that_is_not_drawn_fails_the_object_stage_and_keeps_the_trace() {
 fn rule_based_poses_need_no_model_after_the_grasp() {
     let view = view();
     let settings = PipelineSettings::seeded(1).with_ablation(true, PoseSource::Rules);
-    let vlm = oracle(&view, &settings.grasp, truth(), hammer_task()).expect("oracle");
-    let vlm = Blocking::new(vlm).expect("runtime");
-    let r = run(&vlm, "hammer the nail", &view, &view, &settings).unwrap_or_else(|f| explain(f));
+    let r = hammer_run(&view, &settings, "hammer the nail");
     // Only the two grasping questions were asked.
     assert_eq!(r.trace.exchanges.len(), 2);
     // "Hammer": above the target, then down 6 cm.
@@ -220,16 +205,7 @@ fn the_arm_reaches_every_pose_on_a_checked_trajectory() {
 
     let view = view();
     let settings = PipelineSettings::seeded(7);
-    let vlm = oracle(&view, &settings.grasp, truth(), hammer_task()).expect("oracle");
-    let vlm = Blocking::new(vlm).expect("runtime");
-    let r = run(
-        &vlm,
-        "hammer the nail into the block",
-        &view,
-        &view,
-        &settings,
-    )
-    .unwrap_or_else(|f| explain(f));
+    let r = hammer_run(&view, &settings, "hammer the nail into the block");
     let robot = RobotCollision::panda().expect("shipped Panda");
     let exec = plan_execution(&view, &[], &r, &robot, None, &ExecutionSettings::default())
         .unwrap_or_else(|e| panic!("execution planning failed: {e}"));
@@ -273,16 +249,7 @@ fn the_arm_reaches_every_pose_on_a_checked_trajectory() {
 fn without_coarse_to_fine_the_parts_are_chosen_on_the_whole_image() {
     let view = view();
     let settings = PipelineSettings::seeded(7).with_ablation(false, PoseSource::Constraints);
-    let vlm = oracle(&view, &settings.grasp, truth(), hammer_task()).expect("oracle");
-    let vlm = Blocking::new(vlm).expect("runtime");
-    let r = run(
-        &vlm,
-        "hammer the nail into the block",
-        &view,
-        &view,
-        &settings,
-    )
-    .unwrap_or_else(|f| explain(f));
+    let r = hammer_run(&view, &settings, "hammer the nail into the block");
     // No object questions: one part question for the grasp, one for the task, the constraints.
     let stages: Vec<Stage> = r.trace.exchanges.iter().map(|x| x.stage).collect();
     assert_eq!(
