@@ -26,6 +26,7 @@ fn hand(
     pose: &Isometry3<f64>,
     width: f64,
     colour: [u8; 3],
+    thickness: u32,
 ) {
     let project = projector(view);
     let c = Point3::from(pose.translation.vector);
@@ -39,14 +40,18 @@ fn hand(
     ) else {
         return;
     };
-    draw_line(img, a, b, colour, 2);
-    draw_line(img, m, w, colour, 2);
-    draw_disc(img, a, 3.0, colour);
-    draw_disc(img, b, 3.0, colour);
+    draw_line(img, a, b, colour, thickness);
+    draw_line(img, m, w, colour, thickness);
+    let r = 1.0 + f64::from(thickness);
+    draw_disc(img, a, r, colour);
+    draw_disc(img, b, r, colour);
 }
 
-/// Every grasp candidate (grey), those kept by the part filter (yellow) and the chosen one
-/// (white, drawn last).
+/// How many kept and how many rejected candidates [`grasps`] draws (best scores first).
+pub const DRAWN_CANDIDATES: usize = 10;
+
+/// The best [`DRAWN_CANDIDATES`] candidates rejected by the part filter (grey), the best kept ones
+/// (yellow) and the chosen one (white, drawn last and thicker). `candidates` are best first.
 #[must_use]
 pub fn grasps(
     base: &image::RgbImage,
@@ -56,20 +61,39 @@ pub fn grasps(
     view: &View,
 ) -> image::RgbImage {
     let mut img = base.clone();
-    for (k, g) in candidates.iter().enumerate() {
-        if !kept.contains(&k) {
-            hand(&mut img, view, &g.world_from_hand, g.width, [150, 150, 150]);
-        }
+    let rejected = (0..candidates.len()).filter(|k| !kept.contains(k));
+    for k in rejected.take(DRAWN_CANDIDATES) {
+        let g = &candidates[k];
+        hand(
+            &mut img,
+            view,
+            &g.world_from_hand,
+            g.width,
+            [150, 150, 150],
+            1,
+        );
     }
-    for &k in kept {
-        if k != best
-            && let Some(g) = candidates.get(k)
-        {
-            hand(&mut img, view, &g.world_from_hand, g.width, [255, 220, 0]);
+    for &k in kept.iter().filter(|&&k| k != best).take(DRAWN_CANDIDATES) {
+        if let Some(g) = candidates.get(k) {
+            hand(
+                &mut img,
+                view,
+                &g.world_from_hand,
+                g.width,
+                [255, 220, 0],
+                1,
+            );
         }
     }
     if let Some(g) = candidates.get(best) {
-        hand(&mut img, view, &g.world_from_hand, g.width, [255, 255, 255]);
+        hand(
+            &mut img,
+            view,
+            &g.world_from_hand,
+            g.width,
+            [255, 255, 255],
+            2,
+        );
     }
     img
 }
@@ -97,7 +121,7 @@ pub fn poses(base: &image::RgbImage, poses: &[Isometry3<f64>], view: &View) -> i
         }
     }
     for (k, p) in poses.iter().enumerate() {
-        hand(&mut img, view, p, 0.08, colour(k));
+        hand(&mut img, view, p, 0.08, colour(k), 2);
     }
     img
 }
