@@ -265,6 +265,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
                 [255, 60, 60],
             ),
         );
+        if let Some(i) = exec.alternative {
+            say(&format!(
+                "the poses as solved are out of reach: using alternative {} (the same constraints, turned about the vertical)",
+                i + 1
+            ));
+        }
         execution = Some(exec);
     } else {
         trace_images.image(
@@ -281,10 +287,14 @@ pub fn run(args: &RunArgs) -> Result<()> {
         .write_images(&images)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
 
-    let with_images = Run {
+    let mut with_images = Run {
         trace: trace_images,
         ..r.clone()
     };
+    if let Some(exec) = &execution {
+        // The poses as executed (an alternative when the solved ones were out of reach).
+        with_images.motion.steps.clone_from(&exec.steps);
+    }
     let mut plan = with_images.plan(&obs.world_frame, "images");
     if let Some(exec) = &execution {
         plan.trajectory = Some(JointTrajectory {

@@ -9,10 +9,14 @@
 //! frame, and its voxels leave the world. The motion to P1 keeps the held object clear of
 //! everything; the follow-up actions after P1 (strike down, push, pour) are contact motions, so
 //! there the held object may touch the scene voxels (never the table, never the arm).
+//!
+//! When a post-grasp pose cannot be reached, the constraints' own freedom is used: the
+//! alternatives of [`MotionOutcome::alternatives`](crate::MotionOutcome::alternatives) (the same
+//! constraints met with the motion turned about the vertical) are tried, nearest turn first.
 
 use std::time::Instant;
 
-use copa_constraints::Gripper;
+use copa_constraints::{Gripper, PoseStep};
 use copa_plan::{
     AttachedObject, Checker, Plan as SegmentPlan, PlanStatus, PlannerSettings, RobotCollision,
     ShapeSpec, Trajectory, World,
@@ -90,6 +94,11 @@ pub struct Execution {
     pub trajectory: Trajectory,
     /// The hand (TCP) position at each trajectory sample, for drawing.
     pub hand_path: Vec<Point3<f64>>,
+    /// P1..PN as executed: the solved sequence, or the alternative that was reachable.
+    pub steps: Vec<PoseStep>,
+    /// Which of [`MotionOutcome::alternatives`](crate::MotionOutcome::alternatives) was used
+    /// (`None`: the poses as solved).
+    pub alternative: Option<usize>,
     /// IK time in total.
     pub ik_seconds: f64,
     /// Planning time in total (search, shortcutting, timing, final check).
@@ -297,60 +306,54 @@ pub fn plan_execution(
     let t_ik = Instant::now();
     let mut configurations = Vec::with_capacity(poses.len());
     let mut seed = start.clone();
-    for (k, (name, pose, gripper)) in poses.iter().enumerate() {
-        let checker = checker_for(k);
-        let target = nalgebra::IsometryMatrix3::from_parts(
-            pose.translation,
-            pose.rotation.to_rotation_matrix(),
-        );
-        let mut report = ik
-            .solve(&target, &seed)
-            .map_err(|e| component(Stage::Ik, e))?;
-        if settings.ik.mode == IkMode::FirstFound
-            && !(report.converged() && checker.is_valid(&report.q))
-        {
-            // The first solution collides (or none was found): collect the others.
-            ik.set_settings(IkSettings {
-                mode: IkMode::NearestToSeed,
-                ..settings.ik.clone()
-            })
-            .map_err(|e| component(Stage::Ik, e))?;
-            report = ik
-                .solve(&target, &seed)
-                .map_err(|e| component(Stage::Ik, e))?;
-            ik.set_settings(settings.ik.clone())
-                .map_err(|e| component(Stage::Ik, e))?;
-        }
-        let mut candidates: Vec<Vec<f64>> = report.solutions.clone();
-        if report.converged() && !candidates.contains(&report.q) {
-            candidates.push(report.q.clone());
-        }
-        candidates.sort_by(|a, b| {
-            copa_plan::distance(a, &seed).total_cmp(&copa_plan::distance(b, &seed))
-        });
-        let Some(q) = candidates.into_iter().find(|q| checker.is_valid(q)) else {
-            let detail = if report.converged() {
-                format!(
-                    "{} solutions found, every one in collision ({})",
-                    report.solutions.len().max(1),
-                    describe_validity(checker, &report.q)
-                )
-            } else {
-                format!(
-                    "no solution within tolerance after {} tries: {:.1} mm and {:.2} deg left",
-                    report.tries,
-                    report.position_error * 1e3,
-                    report.rotation_error.to_degrees()
-                )
-            };
-            return Err(PipelineError::Unreachable {
-                pose: name.clone(),
-                detail,
-            });
-        };
+    // Pre-grasp, grasp and lift first; then P1..PN as solved, or else the first alternative
+    // (the same constraints met turned about the vertical) whose every pose is reachable.
+    for (k, (name, pose, gripper)) in poses.iter().enumerate().take(p1_index) {
+        let q = solve_pose(&mut ik, settings, checker_for(k), name, pose, &seed)?;
         seed.clone_from(&q);
         configurations.push((name.clone(), q, *gripper));
     }
+    let sequences = std::iter::once(&run.motion.steps).chain(&run.motion.alternatives);
+    let mut first_error = None;
+    let mut chosen = None;
+    for (i, steps) in sequences.enumerate() {
+        let mut s = seed.clone();
+        let mut found = Vec::with_capacity(steps.len());
+        for (j, step) in steps.iter().enumerate() {
+            let name = format!("P{}", j + 1);
+            match solve_pose(
+                &mut ik,
+                settings,
+                checker_for(p1_index + j),
+                &name,
+                &step.world_from_hand,
+                &s,
+            ) {
+                Ok(q) => {
+                    s.clone_from(&q);
+                    found.push((name, q, step.gripper));
+                }
+                Err(e) => {
+                    first_error.get_or_insert(e);
+                    break;
+                }
+            }
+        }
+        if found.len() == steps.len() {
+            chosen = Some((i, steps.clone(), found));
+            break;
+        }
+    }
+    let (turn, steps) = match chosen {
+        Some((i, steps, found)) => {
+            configurations.extend(found);
+            (i.checked_sub(1), steps)
+        }
+        None => match first_error {
+            Some(e) => return Err(e),
+            None => (None, Vec::new()),
+        },
+    };
     let ik_seconds = t_ik.elapsed().as_secs_f64();
 
     let t_plan = Instant::now();
@@ -398,8 +401,69 @@ pub fn plan_execution(
         motions,
         trajectory,
         hand_path,
+        steps,
+        alternative: turn,
         ik_seconds,
         plan_seconds,
+    })
+}
+
+/// IK for one pose: the first solution from `seed` when it is free, else the free one nearest
+/// `seed` among the distinct solutions the whole budget finds.
+fn solve_pose(
+    ik: &mut IkSolver,
+    settings: &ExecutionSettings,
+    checker: &Checker,
+    name: &str,
+    pose: &Isometry3<f64>,
+    seed: &[f64],
+) -> Result<Vec<f64>, PipelineError> {
+    let target =
+        nalgebra::IsometryMatrix3::from_parts(pose.translation, pose.rotation.to_rotation_matrix());
+    let mut report = ik
+        .solve(&target, seed)
+        .map_err(|e| component(Stage::Ik, e))?;
+    if settings.ik.mode == IkMode::FirstFound
+        && !(report.converged() && checker.is_valid(&report.q))
+    {
+        // The first solution collides (or none was found): collect the others.
+        ik.set_settings(IkSettings {
+            mode: IkMode::NearestToSeed,
+            ..settings.ik.clone()
+        })
+        .map_err(|e| component(Stage::Ik, e))?;
+        report = ik
+            .solve(&target, seed)
+            .map_err(|e| component(Stage::Ik, e))?;
+        ik.set_settings(settings.ik.clone())
+            .map_err(|e| component(Stage::Ik, e))?;
+    }
+    let mut candidates: Vec<Vec<f64>> = report.solutions.clone();
+    if report.converged() && !candidates.contains(&report.q) {
+        candidates.push(report.q.clone());
+    }
+    candidates
+        .sort_by(|a, b| copa_plan::distance(a, seed).total_cmp(&copa_plan::distance(b, seed)));
+    if let Some(q) = candidates.into_iter().find(|q| checker.is_valid(q)) {
+        return Ok(q);
+    }
+    let detail = if report.converged() {
+        format!(
+            "{} solutions found, every one in collision ({})",
+            report.solutions.len().max(1),
+            describe_validity(checker, &report.q)
+        )
+    } else {
+        format!(
+            "no solution within tolerance after {} tries: {:.1} mm and {:.2} deg left",
+            report.tries,
+            report.position_error * 1e3,
+            report.rotation_error.to_degrees()
+        )
+    };
+    Err(PipelineError::Unreachable {
+        pose: name.to_owned(),
+        detail,
     })
 }
 

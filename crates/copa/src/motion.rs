@@ -103,6 +103,44 @@ pub struct MotionOutcome {
     pub solve: Option<SolveReport>,
     /// P1..PN with the gripper state after each.
     pub steps: Vec<PoseStep>,
+    /// Other P1..PN sequences that meet the constraints as well as `steps`: the solved motion
+    /// turned about the vertical through the held part's point (the freedom that constraints such
+    /// as heights, distances and "parallel to the table" leave), nearest turn first. Execution
+    /// planning tries them in order when `steps` cannot be reached.
+    pub alternatives: Vec<Vec<PoseStep>>,
+}
+
+/// Turns about the vertical tried for [`MotionOutcome::alternatives`]: every 15 degrees.
+const TURN_STEP_DEG: f64 = 15.0;
+
+/// The solved motion turned about the vertical through `pivot` by each multiple of
+/// [`TURN_STEP_DEG`], nearest first, kept when the paper's loss stays within `max_loss`.
+fn turned_alternatives(
+    problem: &Problem,
+    transform: &Isometry3<f64>,
+    hand: &Isometry3<f64>,
+    pivot: &Point3<f64>,
+    actions: &[copa_constraints::Action],
+    max_loss: f64,
+) -> Vec<Vec<PoseStep>> {
+    let n = (180.0 / TURN_STEP_DEG).round() as i32;
+    let mut out = Vec::new();
+    for k in 1..=n {
+        for sign in [1.0, -1.0] {
+            if k == n && sign < 0.0 {
+                continue; // +180 and -180 are the same turn
+            }
+            let angle = sign * f64::from(k) * TURN_STEP_DEG.to_radians();
+            let turn = Translation3::from(pivot.coords)
+                * UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), angle)
+                * Translation3::from(-pivot.coords);
+            let t = turn * transform;
+            if problem.paper_loss(&t) <= max_loss {
+                out.push(pose_sequence(&(t * hand), actions));
+            }
+        }
+    }
+    out
 }
 
 /// Runs the motion module (see the [module docs](self)).
@@ -166,6 +204,7 @@ pub fn task_aware_motion<V: Vlm>(
             constraints: None,
             solve: None,
             steps: pose_sequence(&pose, &[]),
+            alternatives: Vec::new(),
         });
     }
 
@@ -246,12 +285,27 @@ pub fn task_aware_motion<V: Vlm>(
         });
     }
     let steps = pose_sequence(&report.world_from_hand, &set.actions);
+    // The held part's point where the solve puts it.
+    let pivot = report.transform
+        * elements
+            .iter()
+            .find(|e| e.grasped)
+            .map_or_else(|| grasp.grasp.centre(), |e| e.element.point());
+    let alternatives = turned_alternatives(
+        &problem,
+        &report.transform,
+        &hand,
+        &pivot,
+        &set.actions,
+        settings.max_loss,
+    );
     trace.time(Stage::Solve, t);
     Ok(MotionOutcome {
         elements,
         constraints: Some(set),
         solve: Some(report),
         steps,
+        alternatives,
     })
 }
 
@@ -557,6 +611,7 @@ fn rule_poses(
         constraints: None,
         solve: None,
         steps,
+        alternatives: Vec::new(),
     })
 }
 

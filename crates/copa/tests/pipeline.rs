@@ -110,6 +110,19 @@ fn hammer_the_nail_end_to_end() {
     let p1 = r.motion.steps[0].world_from_hand;
     assert!((hand.translation.vector - p1.translation.vector).norm() < 1e-9);
 
+    // The freedom the constraints leave: turns about the vertical through the head that meet
+    // them as well, each moving the head to the same height and distance.
+    assert!(!r.motion.alternatives.is_empty());
+    let hand0 = r.grasp.grasp.world_from_hand;
+    for alt in &r.motion.alternatives {
+        let t = alt[0].world_from_hand * hand0.inverse();
+        let p = t * head.element.point();
+        assert!((p.z - 0.13).abs() < 1e-3, "alternative head at z {}", p.z);
+        assert!(((p - block).norm() - 0.09).abs() < 1e-3);
+        let moved = (alt[0].world_from_hand.translation.vector - p1.translation.vector).norm();
+        assert!(moved > 1e-3, "an alternative equals the solved pose");
+    }
+
     // Poses in order; the action moved the hand 4 cm down.
     let names: Vec<String> = r.poses().into_iter().map(|(n, _, _)| n).collect();
     assert_eq!(names, ["pre-grasp", "grasp", "lift", "P1", "P2"]);
@@ -238,6 +251,7 @@ fn the_arm_reaches_every_pose_on_a_checked_trajectory() {
     );
     assert!(traj.times.windows(2).all(|w| w[1] > w[0]));
     assert_eq!(exec.hand_path.len(), traj.positions.len());
+    assert_eq!(exec.alternative, None, "the solved poses are reachable");
     // Joint limits hold at every sample.
     let chain = robot.chain();
     for q in &traj.positions {
@@ -263,4 +277,29 @@ fn without_coarse_to_fine_the_parts_are_chosen_on_the_whole_image() {
     assert!(r.motion.elements[0].grasped ^ r.motion.elements[1].grasped);
     let report = r.motion.solve.as_ref().expect("solved");
     assert!(report.loss < 1e-4, "loss {}", report.loss);
+}
+
+#[test]
+fn an_unreachable_solved_pose_falls_back_to_an_alternative_turn() {
+    use copa::{ExecutionSettings, plan_execution};
+    use copa_plan::RobotCollision;
+
+    let view = view();
+    let settings = PipelineSettings::seeded(7);
+    let mut r = hammer_run(&view, &settings, "hammer the nail into the block");
+    // Move the solved P1 and P2 two metres away: out of the arm's reach.
+    for s in &mut r.motion.steps {
+        s.world_from_hand = nalgebra::Translation3::new(2.0, 0.0, 0.0) * s.world_from_hand;
+    }
+    let robot = RobotCollision::panda().expect("shipped Panda");
+    let exec = plan_execution(&view, &[], &r, &robot, None, &ExecutionSettings::default())
+        .unwrap_or_else(|e| panic!("execution planning failed: {e}"));
+    let i = exec.alternative.expect("an alternative was used");
+    assert_eq!(exec.steps, r.motion.alternatives[i]);
+    // Without alternatives the same poses are an IK failure naming P1.
+    r.motion.alternatives.clear();
+    let e = plan_execution(&view, &[], &r, &robot, None, &ExecutionSettings::default())
+        .expect_err("unreachable");
+    assert_eq!(e.stage(), Stage::Ik);
+    assert!(e.to_string().contains("'P1'"), "{e}");
 }
