@@ -8,6 +8,7 @@
 //! [`SPHERE_PAD`] so that f32 rounding can only add contacts, never remove them.
 
 use std::collections::BTreeSet;
+use std::ops::ControlFlow;
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d::math::Isometry as PIso;
@@ -531,17 +532,19 @@ impl World {
         self.build(left + 1, mid, end);
     }
 
-    /// The first object (its index) whose shapes touch the sphere, skipping objects for which
-    /// `skip` says true. The radius is padded by [`SPHERE_PAD`].
+    /// Calls `hit` with the hierarchy-order index of every shape (not skipped) that touches the
+    /// sphere `c`, `r` (padded by [`SPHERE_PAD`]), until it breaks. Returns false when the
+    /// hierarchy is deeper than the traversal stack, so that callers can answer conservatively.
     #[inline]
-    pub(crate) fn sphere_hit(
+    fn touching(
         &self,
         c: [f32; 3],
         r: f32,
         skip: impl Fn(u32) -> bool,
-    ) -> Option<u32> {
+        mut hit: impl FnMut(usize) -> ControlFlow<()>,
+    ) -> bool {
         if self.nodes.is_empty() {
-            return None;
+            return true;
         }
         let r = r + SPHERE_PAD;
         let r2 = r * r;
@@ -554,24 +557,55 @@ impl World {
                 continue;
             }
             if node.count == 0 {
-                if top + 2 <= stack.len() {
-                    stack[top] = node.first;
-                    stack[top + 1] = node.first + 1;
-                    top += 2;
+                if top + 2 > stack.len() {
+                    return false;
                 }
+                stack[top] = node.first;
+                stack[top + 1] = node.first + 1;
+                top += 2;
                 continue;
             }
             let first = node.first as usize;
-            for o in &self.sorted[first..first + node.count as usize] {
+            for (k, o) in self.sorted[first..first + node.count as usize]
+                .iter()
+                .enumerate()
+            {
                 if box_dist2(c, o.lo, o.hi) <= r2
                     && !skip(o.object)
                     && self.prim_hit(&o.prim, c, r, r2)
+                    && hit(first + k).is_break()
                 {
-                    return Some(o.object);
+                    return true;
                 }
             }
         }
-        None
+        true
+    }
+
+    /// The first object (its index) whose shapes touch the sphere, skipping objects for which
+    /// `skip` says true. The radius is padded by [`SPHERE_PAD`].
+    #[inline]
+    pub(crate) fn sphere_hit(
+        &self,
+        c: [f32; 3],
+        r: f32,
+        skip: impl Fn(u32) -> bool,
+    ) -> Option<u32> {
+        let mut found = None;
+        let walked = self.touching(c, r, &skip, |i| {
+            found = Some(self.sorted[i].object);
+            ControlFlow::Break(())
+        });
+        if !walked {
+            // Deeper than the stack: test every shape, never answering free by mistake.
+            let r = r + SPHERE_PAD;
+            return self
+                .sorted
+                .iter()
+                .find(|o| !skip(o.object) && self.prim_hit(&o.prim, c, r, r * r))
+                .map(|o| o.object);
+        }
+        found
     }
 
     /// Collects into `out` the hierarchy-order indices of the shapes (not skipped) that touch
@@ -585,48 +619,16 @@ impl World {
         skip: impl Fn(u32) -> bool,
         out: &mut [u32],
     ) -> usize {
-        if self.nodes.is_empty() {
-            return 0;
-        }
-        let r = r + SPHERE_PAD;
-        let r2 = r * r;
-        let mut stack = [0u32; 48];
-        let mut top = 1usize;
         let mut n = 0;
-        while top > 0 {
-            top -= 1;
-            let node = &self.nodes[stack[top] as usize];
-            if box_dist2(c, node.lo, node.hi) > r2 {
-                continue;
+        let walked = self.touching(c, r, skip, |i| {
+            if n < out.len() {
+                out[n] = i as u32;
             }
-            if node.count == 0 {
-                if top + 2 <= stack.len() {
-                    stack[top] = node.first;
-                    stack[top + 1] = node.first + 1;
-                    top += 2;
-                } else {
-                    // Deeper than the stack: report an overflow so the caller falls back.
-                    return out.len() + 1;
-                }
-                continue;
-            }
-            let first = node.first as usize;
-            for (k, o) in self.sorted[first..first + node.count as usize]
-                .iter()
-                .enumerate()
-            {
-                if box_dist2(c, o.lo, o.hi) <= r2
-                    && !skip(o.object)
-                    && self.prim_hit(&o.prim, c, r, r2)
-                {
-                    if n < out.len() {
-                        out[n] = (first + k) as u32;
-                    }
-                    n += 1;
-                }
-            }
-        }
-        n
+            n += 1;
+            ControlFlow::Continue(())
+        });
+        // Deeper than the stack: report an overflow so the caller falls back.
+        if walked { n } else { out.len() + 1 }
     }
 
     /// The candidates (hierarchy-order indices) among `cands` that touch the sphere, into `out`
