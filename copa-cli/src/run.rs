@@ -126,6 +126,45 @@ fn start_configuration(obs: &Observation, robot: &RobotCollision) -> Option<Vec<
         .collect()
 }
 
+/// The views of a capture taken after the grasp, with the robot's own pixels left out, and the
+/// hand (TCP) pose and arm configuration then, when that capture has the arm's joint state.
+#[allow(clippy::type_complexity)]
+fn after_grasp_views(
+    obs: &Observation,
+    views: Vec<View>,
+    robot: &RobotCollision,
+) -> Result<(Vec<View>, Option<(nalgebra::Isometry3<f64>, Vec<f64>)>)> {
+    let Some(q) = start_configuration(obs, robot) else {
+        return Ok((views, None));
+    };
+    let tcp = copa_robot::Chain::new(robot.robot(), robot.chain().base(), "panda_hand_tcp")
+        .and_then(|c| c.fk_isometry(&q))
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let arm = copa_perception::arm::ArmModel::new(robot.robot().clone(), robot.spheres())
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let js = obs.joint_state.as_ref();
+    let active = match js {
+        Some(js) => {
+            arm.joint_values(&js.name, &js.position)
+                .map_err(|e| bad(anyhow::Error::new(e)))?
+                .values
+        }
+        None => q.clone(),
+    };
+    let views = views
+        .into_iter()
+        .map(|v| {
+            let mask = arm
+                .mask(&active, &v.camera, &v.world_from_camera, None, 0.0)
+                .map_err(|e| bad(anyhow::Error::new(e)))?
+                // A few pixels more for the rim the spheres' projection misses.
+                .dilate(5);
+            v.ignoring(mask).map_err(|e| bad(anyhow::Error::new(e)))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok((views, Some((tcp, q))))
+}
+
 #[derive(Debug, Serialize)]
 struct Summary<'a> {
     instruction: &'a str,
@@ -154,9 +193,24 @@ pub fn run(args: &RunArgs) -> Result<()> {
     };
     let (obs, views) = observe(&args.capture, args)?;
     let view = &views[0];
-    let after = match &args.after_grasp {
-        Some(p) => Some(observe(p, args)?.1),
-        None => None,
+    let robot = RobotCollision::panda().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (after, after_state) = match &args.after_grasp {
+        Some(p) => {
+            let (obs1, views1) = observe(p, args)?;
+            let (views1, state) = after_grasp_views(&obs1, views1, &robot)?;
+            match &state {
+                Some(_) => say(&format!(
+                    "after the grasp: {} (the arm's pixels left out at the capture's joint state)",
+                    p.display()
+                )),
+                None => say(&format!(
+                    "after the grasp: {} has no joint state: the hand is taken to be at the grasp and the arm's pixels stay in",
+                    p.display()
+                )),
+            }
+            (Some(views1), state)
+        }
+        None => (None, None),
     };
     let motion_views: &[View] = after.as_deref().unwrap_or(&views);
     let motion_view = &motion_views[0];
@@ -200,7 +254,17 @@ pub fn run(args: &RunArgs) -> Result<()> {
     };
     let settings = PipelineSettings::seeded(args.seed).with_ablation(coarse_to_fine, source);
     let images = args.out.join("images");
-    let result = copa::run(&vlm, &args.instruction, view, motion_view, &settings);
+    let hand_after = after_state.as_ref().map(|(hand, _)| copa::After::Observed {
+        world_from_hand: *hand,
+    });
+    let result = copa::run_after(
+        &vlm,
+        &args.instruction,
+        view,
+        motion_view,
+        hand_after.as_ref(),
+        &settings,
+    );
     let r = match result {
         Ok(r) => r,
         Err(f) => {
@@ -224,8 +288,10 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let mut trace_images = r.trace.clone();
     let mut execution: Option<Execution> = None;
     if !args.no_motion {
-        let robot = RobotCollision::panda().map_err(|e| anyhow::anyhow!("{e}"))?;
-        let start = start_configuration(&obs, &robot);
+        let start = match &after_state {
+            Some((_, q)) => Some(q.clone()),
+            None => start_configuration(&obs, &robot),
+        };
         let exec_settings = ExecutionSettings {
             planner: copa_plan::PlannerSettings {
                 seed: args.seed,

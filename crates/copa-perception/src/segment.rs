@@ -259,6 +259,54 @@ impl ObjectSegmenter {
         &self,
         input: &SceneInput<'_>,
     ) -> Result<ObjectSegmentation, PerceptionError> {
+        self.segment_scene_with(input, None)
+    }
+
+    /// Finds the table and the objects above it in a view where a robot holds things: `holder`
+    /// marks the robot's pixels (for example from
+    /// [`ArmModel`](crate::arm::ArmModel)). Those pixels are left out like pixels outside the
+    /// region (they count as table for the enclosure test, and belong to no object), and a
+    /// cluster next to them counts as held up, like one resting on a standing object (at least
+    /// `min_resting_pixels` of its pixels within `4 * (reach + 1)` pixels of the holder): an
+    /// object lifted in the gripper stays an object.
+    ///
+    /// # Errors
+    /// As [`ObjectSegmenter::segment_scene`], and a `holder` of another size than the image.
+    pub fn segment_scene_held(
+        &self,
+        input: &SceneInput<'_>,
+        holder: &Mask,
+    ) -> Result<ObjectSegmentation, PerceptionError> {
+        self.segment_scene_with(input, Some(holder))
+    }
+
+    fn segment_scene_with(
+        &self,
+        input: &SceneInput<'_>,
+        holder: Option<&Mask>,
+    ) -> Result<ObjectSegmentation, PerceptionError> {
+        let region;
+        let input = &match holder {
+            Some(hm) => {
+                if (hm.width(), hm.height()) != (input.cloud.width(), input.cloud.height()) {
+                    return Err(PerceptionError::Size {
+                        what: "holder mask vs cloud".into(),
+                        expected: format!("{}x{}", input.cloud.width(), input.cloud.height()),
+                        got: format!("{}x{}", hm.width(), hm.height()),
+                    });
+                }
+                let free = hm.not();
+                region = match input.region {
+                    Some(r) => r.and(&free),
+                    None => free,
+                };
+                SceneInput {
+                    region: Some(&region),
+                    ..*input
+                }
+            }
+            None => *input,
+        };
         self.settings.validate()?;
         input.validate()?;
         let s = &self.settings;
@@ -340,7 +388,7 @@ impl ObjectSegmenter {
             .into_iter()
             .filter(|c| c.len() >= s.min_pixels)
             .collect();
-        let keep = self.on_the_table(input, &heights, &clusters);
+        let keep = self.on_the_table(input, &heights, &clusters, holder);
         let mut clusters: Vec<Vec<usize>> = clusters
             .into_iter()
             .zip(keep)
@@ -429,6 +477,7 @@ impl ObjectSegmenter {
         input: &SceneInput<'_>,
         heights: &[f64],
         clusters: &[Vec<usize>],
+        holder: Option<&Mask>,
     ) -> Vec<bool> {
         let s = &self.settings;
         let cloud = input.cloud;
@@ -506,6 +555,16 @@ impl ObjectSegmenter {
             }
         }
         let r = 2 * (s.reach + 1) as i64;
+        // Held up by the robot: enough pixels next to the holder's pixels.
+        if let Some(hm) = holder {
+            let near = hm.dilate(2 * r as usize + 1);
+            for (k, c) in clusters.iter().enumerate() {
+                if !standing[k] {
+                    let next = c.iter().filter(|&&i| near.data()[i]).count();
+                    standing[k] = next >= s.min_resting_pixels;
+                }
+            }
+        }
         loop {
             let mut changed = false;
             for (k, c) in clusters.iter().enumerate() {

@@ -908,3 +908,51 @@ fn the_pandas_rendered_spheres_are_masked_and_its_segment_dropped() {
         .expect("fingers missing");
     assert_eq!(partial.missing, vec!["panda_finger_joint1".to_string()]);
 }
+
+#[test]
+fn an_object_held_by_the_robot_is_kept_when_the_robot_pixels_are_given() {
+    let mut objects = scene().objects;
+    // An "arm" reaching in from beyond the image's top edge down to a "hand" above the table,
+    // and a small box hanging in the hand, 10 cm off the table.
+    objects.push(cuboid(
+        7,
+        [0.0, 0.2, 0.2],
+        [0.02, 0.22, 0.02],
+        0.0,
+        [180, 180, 180],
+    ));
+    objects.push(cuboid(
+        8,
+        [0.0, 0.0, 0.14],
+        [0.015, 0.015, 0.04],
+        0.0,
+        [230, 120, 30],
+    ));
+    let f = fixture(&Scene { objects });
+    let (arm, held) = (f.r.mask(7), f.r.mask(8));
+    assert!(arm.count() > 300 && held.count() > 100, "both in view");
+    let segmenter = ObjectSegmenter::default();
+    let kept = |seg: &copa_perception::segment::ObjectSegmentation, m: &Mask| {
+        seg.objects
+            .iter()
+            .any(|o| o.mask.and(m).count() * 2 > m.count())
+    };
+    let plain = segmenter.segment_scene(&f.input()).expect("segmentation");
+    assert!(
+        !kept(&plain, &held),
+        "without the robot mask the held box is dropped"
+    );
+    let with = segmenter
+        .segment_scene_held(&f.input(), &arm)
+        .expect("segmentation");
+    assert!(kept(&with, &held), "the held box is an object");
+    assert!(
+        with.objects.iter().all(|o| o.mask.and(&arm).count() == 0),
+        "no object takes robot pixels"
+    );
+    for label in [2, 3, 6] {
+        assert!(kept(&with, &f.r.mask(label)), "label {label} still found");
+    }
+    let wrong = Mask::new(10, 10);
+    assert!(segmenter.segment_scene_held(&f.input(), &wrong).is_err());
+}

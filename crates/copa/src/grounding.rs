@@ -140,9 +140,11 @@ pub fn object_marks(
 ) -> Result<ObjectMarks, PipelineError> {
     let segmenter =
         ObjectSegmenter::new(*settings).map_err(|e| PipelineError::component(stage, e))?;
-    let scene = segmenter
-        .segment_scene(&view.input(None))
-        .map_err(|e| PipelineError::component(stage, e))?;
+    let scene = match &view.robot {
+        Some(robot) => segmenter.segment_scene_held(&view.input(None), robot),
+        None => segmenter.segment_scene(&view.input(None)),
+    }
+    .map_err(|e| PipelineError::component(stage, e))?;
     if scene.objects.is_empty() {
         let detail = match &scene.table {
             Some(t) => format!(

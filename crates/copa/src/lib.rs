@@ -40,7 +40,10 @@ mod view;
 pub use error::{PipelineError, Stage};
 pub use execute::{Execution, ExecutionSettings, plan_execution};
 pub use grasping::{GraspOutcome, GraspSettings, task_oriented_grasp};
-pub use motion::{MotionOutcome, MotionSettings, PoseSource, TaskElement, task_aware_motion};
-pub use run::{Failure, PipelineSettings, Run, run};
+pub use motion::{
+    After, MotionOutcome, MotionSettings, PoseSource, TaskElement, task_aware_motion,
+    task_aware_motion_after,
+};
+pub use run::{Failure, PipelineSettings, Run, run, run_after};
 pub use trace::Trace;
 pub use view::View;

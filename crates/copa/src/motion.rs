@@ -4,9 +4,10 @@
 //! and the SE(3) solver finds the motion `T` of the grasped object; the hand follows it rigidly
 //! (`P1 = T * P0`) and the actions give P2..PN.
 //!
-//! O1 here is O0 with the grasp applied: the objects are read where O0 saw them and the hand is
-//! at P0, holding the grasped object (a second capture after the grasp can be passed as the view
-//! instead; the grasped object's elements are then read where that capture sees them).
+//! O1 is either O0 with the grasp applied (the objects are read where O0 saw them and the hand is
+//! at P0, holding the grasped object), or a view taken after the grasp ([`After::Observed`]:
+//! the robot's pixels left out, the held object found next to the hand, every element read where
+//! that view sees it, and the hand's motion taken from where it was then).
 
 use std::time::Instant;
 
@@ -23,7 +24,7 @@ use serde_json::Value;
 
 use crate::error::{PipelineError, Stage};
 use crate::grasping::{GraspOutcome, GraspSettings, count, missing_mark};
-use crate::grounding::{object_marks, part_marks};
+use crate::grounding::{ObjectMarks, object_marks, part_marks};
 use crate::trace::{Trace, ask, png_image};
 use crate::view::View;
 
@@ -159,11 +160,123 @@ pub fn task_aware_motion<V: Vlm>(
     settings: &MotionSettings,
     trace: &mut Trace,
 ) -> Result<MotionOutcome, PipelineError> {
-    let hand = grasp.grasp.world_from_hand;
-    if settings.source == PoseSource::Rules {
-        return rule_poses(instruction, view, grasp, same_view, settings, trace);
+    let after = if same_view {
+        After::SameView
+    } else {
+        After::Observed {
+            world_from_hand: grasp.grasp.world_from_hand,
+        }
+    };
+    task_aware_motion_after(vlm, instruction, view, grasp, &after, settings, trace)
+}
+
+/// What O1 is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum After {
+    /// O0 with the grasp applied: the grasp's own view, the hand at P0.
+    SameView,
+    /// A view taken after the grasp with the hand at `world_from_hand` (TCP), holding the
+    /// object: after the lift, say. Pass the view with the robot's pixels left out
+    /// ([`View::ignoring`]) so the arm is not taken for an object; the held object is the one
+    /// with the most points near the hand.
+    Observed {
+        /// The hand (TCP) pose when the view was taken.
+        world_from_hand: Isometry3<f64>,
+    },
+}
+
+/// Distance from the hand (TCP) within which points count toward the held object in a view
+/// taken after the grasp, metres.
+const HELD_RADIUS: f64 = 0.04;
+
+/// O1 as the motion module uses it: the objects, which one is held, and where the hand is.
+struct Observed<'a> {
+    objects: std::borrow::Cow<'a, ObjectMarks>,
+    same_view: bool,
+    hand: Isometry3<f64>,
+    held_mark: Option<usize>,
+    held_mask: copa_geom::mask::Mask,
+}
+
+fn observe<'a>(
+    view: &View,
+    grasp: &'a GraspOutcome,
+    after: &After,
+    settings: &MotionSettings,
+) -> Result<Observed<'a>, PipelineError> {
+    let g = &settings.grounding;
+    let overlap = |objects: &ObjectMarks| {
+        objects
+            .marks
+            .iter()
+            .max_by_key(|m| m.mask.and(&grasp.object_mask).count())
+            .map(|m| m.number)
+    };
+    match after {
+        After::SameView => Ok(Observed {
+            held_mark: overlap(&grasp.objects),
+            objects: std::borrow::Cow::Borrowed(&grasp.objects),
+            same_view: true,
+            hand: grasp.grasp.world_from_hand,
+            held_mask: grasp.object_mask.clone(),
+        }),
+        After::Observed { world_from_hand } => {
+            let objects = object_marks(view, &g.objects, &g.grounding, &g.som, Stage::TaskParts)?;
+            let tcp = Point3::from(world_from_hand.translation.vector);
+            let pts = view.cloud.points();
+            let near = |m: &crate::grounding::ObjectMarks| {
+                m.marks
+                    .iter()
+                    .map(|mark| {
+                        let n = mark
+                            .mask
+                            .data()
+                            .iter()
+                            .zip(pts)
+                            .filter(|&(&on, p)| on && (p - tcp).norm() <= HELD_RADIUS)
+                            .count();
+                        (mark.number, n)
+                    })
+                    .filter(|&(_, n)| n > 0)
+                    .max_by_key(|&(k, n)| (n, std::cmp::Reverse(k)))
+                    .map(|(k, _)| k)
+            };
+            let held_mark = near(&objects).or_else(|| overlap(&objects));
+            let held_mask = held_mark
+                .and_then(|k| objects.get(k))
+                .map_or_else(|| grasp.object_mask.clone(), |m| m.mask.clone());
+            Ok(Observed {
+                objects: std::borrow::Cow::Owned(objects),
+                same_view: false,
+                hand: *world_from_hand,
+                held_mark,
+                held_mask,
+            })
+        }
     }
-    let elements = ground_task_elements(vlm, instruction, view, grasp, same_view, settings, trace)?;
+}
+
+/// Runs the motion module on O1 as `after` says (see the [module docs](self)).
+///
+/// # Errors
+/// As [`task_aware_motion`].
+pub fn task_aware_motion_after<V: Vlm>(
+    vlm: &Blocking<V>,
+    instruction: &str,
+    view: &View,
+    grasp: &GraspOutcome,
+    after: &After,
+    settings: &MotionSettings,
+    trace: &mut Trace,
+) -> Result<MotionOutcome, PipelineError> {
+    let t = Instant::now();
+    let o1 = observe(view, grasp, after, settings)?;
+    trace.time(Stage::TaskParts, t);
+    let hand = o1.hand;
+    if settings.source == PoseSource::Rules {
+        return rule_poses(instruction, view, &o1, trace);
+    }
+    let elements = ground_task_elements(vlm, instruction, view, grasp, &o1, settings, trace)?;
 
     let t = Instant::now();
     let annotated = draw_part_elements(
@@ -315,25 +428,15 @@ fn ground_task_elements<V: Vlm>(
     instruction: &str,
     view: &View,
     grasp: &GraspOutcome,
-    same_view: bool,
+    o1: &Observed<'_>,
     settings: &MotionSettings,
     trace: &mut Trace,
 ) -> Result<Vec<TaskElement>, PipelineError> {
     let t = Instant::now();
     let g = &settings.grounding;
-    let fresh;
-    let objects = if same_view {
-        &grasp.objects
-    } else {
-        fresh = object_marks(view, &g.objects, &g.grounding, &g.som, Stage::TaskParts)?;
-        &fresh
-    };
-    // The grasped object is the mark that overlaps the grasped object's pixels most.
-    let grasped_mark = objects
-        .marks
-        .iter()
-        .max_by_key(|m| m.mask.and(&grasp.object_mask).count())
-        .map(|m| m.number);
+    let objects: &ObjectMarks = &o1.objects;
+    let same_view = o1.same_view;
+    let grasped_mark = o1.held_mark;
     let grasped_desc = format!("object {}", grasped_mark.unwrap_or(grasp.object));
     let mut chosen: Vec<(usize, Vec<usize>, crate::grounding::PartMarks)> = Vec::new();
     if g.coarse_to_fine {
@@ -544,9 +647,7 @@ fn describe_cm(elements: &[TaskElement]) -> String {
 fn rule_poses(
     instruction: &str,
     view: &View,
-    grasp: &GraspOutcome,
-    same_view: bool,
-    settings: &MotionSettings,
+    o1: &Observed<'_>,
     trace: &mut Trace,
 ) -> Result<MotionOutcome, PipelineError> {
     let t = Instant::now();
@@ -554,16 +655,9 @@ fn rule_poses(
         stage: Stage::Solve,
         message: e.to_string(),
     })?;
-    let g = &settings.grounding;
-    let fresh;
-    let objects = if same_view {
-        &grasp.objects
-    } else {
-        fresh = object_marks(view, &g.objects, &g.grounding, &g.som, Stage::TaskParts)?;
-        &fresh
-    };
-    let hand = grasp.grasp.world_from_hand;
-    let centre = grasp.grasp.centre();
+    let objects: &ObjectMarks = &o1.objects;
+    let hand = o1.hand;
+    let centre = Point3::from(hand.translation.vector);
     let points = |mask: &copa_geom::mask::Mask| -> Vec<Point3<f64>> {
         mask.data()
             .iter()
@@ -573,7 +667,7 @@ fn rule_poses(
             .filter(|p| p.coords.iter().all(|c| c.is_finite()))
             .collect()
     };
-    let held = points(&grasp.object_mask)
+    let held = points(&o1.held_mask)
         .into_iter()
         .max_by(|a, b| (a - centre).norm().total_cmp(&(b - centre).norm()))
         .ok_or_else(|| PipelineError::NothingFound {
@@ -584,7 +678,9 @@ fn rule_poses(
     let target_mark = objects
         .marks
         .iter()
-        .filter(|m| m.mask.and(&grasp.object_mask).count() * 2 < m.pixels)
+        .filter(|m| {
+            Some(m.number) != o1.held_mark && m.mask.and(&o1.held_mask).count() * 2 < m.pixels
+        })
         .max_by_key(|m| m.pixels)
         .ok_or_else(|| PipelineError::NothingFound {
             stage: Stage::TaskParts,

@@ -8,7 +8,7 @@ use nalgebra::Isometry3;
 
 use crate::error::PipelineError;
 use crate::grasping::{GraspOutcome, GraspSettings, task_oriented_grasp};
-use crate::motion::{MotionOutcome, MotionSettings, PoseSource, task_aware_motion};
+use crate::motion::{After, MotionOutcome, MotionSettings, PoseSource, task_aware_motion_after};
 use crate::trace::Trace;
 use crate::view::View;
 
@@ -92,18 +92,41 @@ pub fn run<V: Vlm>(
     motion_view: &View,
     settings: &PipelineSettings,
 ) -> Result<Run, Box<Failure>> {
+    run_after(vlm, instruction, grasp_view, motion_view, None, settings)
+}
+
+/// [`run`] with O1 said outright: `after` is [`After`] for `motion_view` (`None`: the grasp's
+/// view means O0 with the grasp applied, another view was taken with the hand at the grasp).
+///
+/// # Errors
+/// As [`run`].
+pub fn run_after<V: Vlm>(
+    vlm: &Blocking<V>,
+    instruction: &str,
+    grasp_view: &View,
+    motion_view: &View,
+    after: Option<&After>,
+    settings: &PipelineSettings,
+) -> Result<Run, Box<Failure>> {
     let mut trace = Trace::default();
     let grasp = match task_oriented_grasp(vlm, instruction, grasp_view, &settings.grasp, &mut trace)
     {
         Ok(g) => g,
         Err(error) => return Err(Box::new(Failure { error, trace })),
     };
-    let motion = match task_aware_motion(
+    let after = match after {
+        Some(a) => *a,
+        None if std::ptr::eq(grasp_view, motion_view) => After::SameView,
+        None => After::Observed {
+            world_from_hand: grasp.grasp.world_from_hand,
+        },
+    };
+    let motion = match task_aware_motion_after(
         vlm,
         instruction,
         motion_view,
         &grasp,
-        std::ptr::eq(grasp_view, motion_view),
+        &after,
         &settings.motion,
         &mut trace,
     ) {

@@ -3,6 +3,7 @@
 use copa_capture::folder::CameraFrame;
 use copa_geom::camera::PinholeCamera;
 use copa_geom::cloud::OrganizedCloud;
+use copa_geom::mask::Mask;
 use nalgebra::{Isometry3, Point3};
 
 use crate::error::{PipelineError, Stage};
@@ -20,6 +21,8 @@ pub struct View {
     pub camera: PinholeCamera,
     /// The camera's pose in the world (robot base) frame.
     pub world_from_camera: Isometry3<f64>,
+    /// Pixels of the robot itself, left out of every stage (see [`View::ignoring`]).
+    pub robot: Option<Mask>,
 }
 
 impl View {
@@ -58,7 +61,51 @@ impl View {
             cloud,
             camera: frame.camera,
             world_from_camera: frame.world_from_camera,
+            robot: None,
         })
+    }
+
+    /// The view with the robot's own pixels left out: a view taken after the grasp sees the arm
+    /// and the object in its hand. Those pixels lose their points (so they are neither objects
+    /// nor obstacles), count as table for the segmenter's enclosure test, and an object next to
+    /// them counts as held up (see
+    /// [`ObjectSegmenter::segment_scene_held`](copa_perception::segment::ObjectSegmenter::segment_scene_held)).
+    /// Calling it again adds to the pixels left out.
+    ///
+    /// # Errors
+    /// [`PipelineError::Input`] when the mask is not the view's size.
+    pub fn ignoring(mut self, robot: Mask) -> Result<View, PipelineError> {
+        let (w, h) = (self.cloud.width(), self.cloud.height());
+        if (robot.width(), robot.height()) != (w, h) {
+            return Err(PipelineError::Input {
+                stage: Stage::Observe,
+                message: format!(
+                    "view '{}': the robot mask is {}x{} but the view is {w}x{h}",
+                    self.name,
+                    robot.width(),
+                    robot.height()
+                ),
+            });
+        }
+        let robot = match self.robot.take() {
+            Some(old) => old.or(&robot),
+            None => robot,
+        };
+        let nan = Point3::new(f64::NAN, f64::NAN, f64::NAN);
+        let points: Vec<Point3<f64>> = self
+            .cloud
+            .points()
+            .iter()
+            .zip(robot.data())
+            .map(|(p, &r)| if r { nan } else { *p })
+            .collect();
+        self.cloud =
+            OrganizedCloud::from_points(w, h, points).map_err(|e| PipelineError::Input {
+                stage: Stage::Observe,
+                message: format!("view '{}': {e}", self.name),
+            })?;
+        self.robot = Some(robot);
+        Ok(self)
     }
 
     /// The camera centre in the world.

@@ -303,3 +303,101 @@ fn an_unreachable_solved_pose_falls_back_to_an_alternative_turn() {
     assert_eq!(e.stage(), Stage::Ik);
     assert!(e.to_string().contains("'P1'"), "{e}");
 }
+
+/// O1 as a camera sees it after the lift: the hammer's points 10 cm higher, and the pixels of an
+/// "arm" (a strip from the image's top edge down to the grasp) that the pipeline is told about.
+fn after_lift(view: &View, grasp: &copa::GraspOutcome, up: f64) -> View {
+    let hammer = truth()
+        .into_iter()
+        .filter(|s| s.name.starts_with("hammer"))
+        .fold(
+            copa_geom::mask::Mask::new(view.cloud.width(), view.cloud.height()),
+            |m, s| m.or(&s.mask),
+        );
+    let points: Vec<Point3<f64>> = view
+        .cloud
+        .points()
+        .iter()
+        .zip(hammer.data())
+        .map(|(p, &h)| if h { p + Vector3::z() * up } else { *p })
+        .collect();
+    let mut lifted = view.clone();
+    lifted.cloud = copa_geom::cloud::OrganizedCloud::from_points(
+        view.cloud.width(),
+        view.cloud.height(),
+        points,
+    )
+    .expect("same size");
+    let c = view
+        .camera
+        .project(&(view.world_from_camera.inverse() * grasp.grasp.centre()))
+        .expect("grasp in view");
+    let (cu, cv) = (c.x.round() as usize, c.y.round() as usize);
+    let arm = copa_geom::mask::Mask::from_fn(view.cloud.width(), view.cloud.height(), |u, v| {
+        u.abs_diff(cu) <= 6 && v + 3 <= cv
+    });
+    lifted.ignoring(arm).expect("same size")
+}
+
+#[test]
+fn a_view_after_the_lift_moves_the_hand_from_where_it_is() {
+    use copa::{After, task_aware_motion_after, task_oriented_grasp};
+
+    let view = view();
+    let settings = PipelineSettings::seeded(7);
+    let vlm =
+        Blocking::new(oracle(&view, &settings.grasp, truth(), hammer_task()).expect("oracle"))
+            .expect("runtime");
+    let mut trace = copa::Trace::default();
+    let instruction = "hammer the nail into the block";
+    let grasp = task_oriented_grasp(&vlm, instruction, &view, &settings.grasp, &mut trace)
+        .unwrap_or_else(|e| panic!("grasp: {e}"));
+
+    let up = 0.10;
+    let o1 = after_lift(&view, &grasp, up);
+    let lift = nalgebra::Translation3::new(0.0, 0.0, up) * grasp.grasp.world_from_hand;
+    let vlm1 = Blocking::new(oracle(&o1, &settings.grasp, truth(), hammer_task()).expect("oracle"))
+        .expect("runtime");
+    let m = task_aware_motion_after(
+        &vlm1,
+        instruction,
+        &o1,
+        &grasp,
+        &After::Observed {
+            world_from_hand: lift,
+        },
+        &settings.motion,
+        &mut trace,
+    )
+    .unwrap_or_else(|e| panic!("motion on the view after the lift: {e}"));
+
+    // The held hammer, hovering in the hand, is still an object; its head is read where O1 sees
+    // it, 10 cm above where O0 saw it.
+    let head = m
+        .elements
+        .iter()
+        .find(|e| e.grasped)
+        .expect("a grasped element");
+    assert!(
+        head.element.point().z > 0.1,
+        "head at {:?}",
+        head.element.point()
+    );
+    let report = m.solve.as_ref().expect("solved");
+    assert!(report.loss < 1e-4, "loss {}", report.loss);
+    let moved = report.transform * head.element.point();
+    assert!((moved.z - 0.13).abs() < 1e-3, "head at z {}", moved.z);
+    // The hand follows from where it was when O1 was taken, not from the grasp.
+    let p1 = m.steps[0].world_from_hand;
+    let want = report.transform * lift;
+    assert!((p1.translation.vector - want.translation.vector).norm() < 1e-9);
+
+    // The same run from O0 with the grasp applied lands the hand at the same place (the scene is
+    // the same; only where the hammer was seen differs).
+    let r = hammer_run(&view, &settings, instruction);
+    let d = (r.motion.steps[0].world_from_hand.translation.vector - p1.translation.vector).norm();
+    assert!(
+        d < 0.01,
+        "P1 differs by {d} m between O0+grasp and the lifted view"
+    );
+}
