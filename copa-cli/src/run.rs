@@ -107,7 +107,16 @@ fn observe(path: &Path, args: &RunArgs) -> Result<(Observation, Vec<View>)> {
         .iter()
         .map(|c| View::from_frame(&c.frame).map_err(|e| bad(anyhow::Error::new(e))))
         .collect::<Result<Vec<_>>>()?;
-    Ok((obs, views))
+    Ok((obs, with_others(views)))
+}
+
+/// The first view with the rest as its other cameras (their points join the part models).
+fn with_others(mut views: Vec<View>) -> Vec<View> {
+    if views.len() > 1 {
+        let rest = views[1..].to_vec();
+        views[0] = views[0].clone().with_others(rest);
+    }
+    views
 }
 
 /// The capture's arm configuration, in the planned chain's joint order, when it has all joints.
@@ -153,7 +162,9 @@ fn after_grasp_views(
     };
     let views = views
         .into_iter()
-        .map(|v| {
+        .map(|mut v| {
+            // The other cameras are joined again below, each with its own pixels left out.
+            v.others.clear();
             let mask = arm
                 .mask(&active, &v.camera, &v.world_from_camera, None, 0.0)
                 .map_err(|e| bad(anyhow::Error::new(e)))?
@@ -162,7 +173,7 @@ fn after_grasp_views(
             v.ignoring(mask).map_err(|e| bad(anyhow::Error::new(e)))
         })
         .collect::<Result<Vec<_>>>()?;
-    Ok((views, Some((tcp, q))))
+    Ok((with_others(views), Some((tcp, q))))
 }
 
 #[derive(Debug, Serialize)]

@@ -180,7 +180,31 @@ pub fn model_part(
     view: &PartView<'_>,
     settings: &PartSettings,
 ) -> Result<PartModel, GeomError> {
+    model_part_with(name, mask, cloud, view, settings, &[])
+}
+
+/// [`model_part`] with `extra` world points of the same part seen by other cameras (the far
+/// side of a handle, say). They join the 3D fits: a vector's line then runs through the middle
+/// of a round part instead of along the surface the camera sees, and a surface's plane is fitted
+/// on every camera's points. The image-side steps (the mask's rectangle, a vector's ends) still
+/// come from this view. Non-finite extra points are skipped.
+///
+/// # Errors
+/// As [`model_part`].
+pub fn model_part_with(
+    name: &str,
+    mask: &Mask,
+    cloud: &OrganizedCloud,
+    view: &PartView<'_>,
+    settings: &PartSettings,
+    extra: &[Point3<f64>],
+) -> Result<PartModel, GeomError> {
     settings.validate()?;
+    let extra: Vec<Point3<f64>> = extra
+        .iter()
+        .copied()
+        .filter(crate::cloud::is_finite)
+        .collect();
     if mask.width() != cloud.width() || mask.height() != cloud.height() {
         return Err(GeomError::SizeMismatch {
             what: format!("part mask '{name}' vs point cloud"),
@@ -205,9 +229,11 @@ pub fn model_part(
     let rect = mask_min_area_rect(&opened).ok_or_else(|| too_few(0))?;
     let aspect_ratio = rect.aspect_ratio();
     let element = if aspect_ratio > settings.aspect_threshold {
-        model_vector(name, &opened, cloud, view, settings, &points)?
+        model_vector(name, &opened, cloud, view, settings, &points, &extra)?
     } else {
-        model_surface(name, view, settings, &points)?
+        let mut all = points.clone();
+        all.extend_from_slice(&extra);
+        model_surface(name, view, settings, &all)?
     };
     Ok(PartModel {
         name: name.to_string(),
@@ -226,6 +252,7 @@ fn model_vector(
     view: &PartView<'_>,
     settings: &PartSettings,
     points: &[Point3<f64>],
+    extra: &[Point3<f64>],
 ) -> Result<PartElement, GeomError> {
     let pixels: Vec<Point2<f64>> = opened
         .pixels()
@@ -261,11 +288,22 @@ fn model_vector(
     let inner = opened.erode(3);
     let inner_points: Vec<Point3<f64>> =
         cloud.masked(&inner)?.into_iter().map(|(_, p)| p).collect();
-    let base = if inner_points.len() >= settings.min_points {
+    let mut base = if inner_points.len() >= settings.min_points {
         inner_points
     } else {
         points.to_vec()
     };
+    if extra.len() >= settings.min_points {
+        // As many points from each side, so the line runs through the middle and not toward the
+        // side with more pixels.
+        let m = base.len().min(extra.len());
+        let every = |v: &[Point3<f64>]| -> Vec<Point3<f64>> {
+            (0..m).map(|k| v[k * v.len() / m]).collect()
+        };
+        let mut both = every(&base);
+        both.extend(every(extra));
+        base = both;
+    }
     let mut line3 = fit_line_3d(&base)?;
     let mut residuals: Vec<f64> = base.iter().map(|p| line3.distance(p)).collect();
     residuals.sort_by(f64::total_cmp);

@@ -15,7 +15,7 @@ use copa_constraints::{
     ConstraintSet, Element, Elements, LmSettings, Owner, PoseStep, Problem, RuleTask, SolveReport,
     Solver, pose_sequence,
 };
-use copa_geom::part::{PartElement, PartSettings as ModelSettings, PartView, model_part};
+use copa_geom::part::{PartElement, PartSettings as ModelSettings, PartView, model_part_with};
 use copa_perception::som::draw_part_elements;
 use copa_vlm::answers::extract_json;
 use copa_vlm::{AnswerParser, Blocking, Vlm, prompts};
@@ -184,6 +184,10 @@ pub enum After {
         world_from_hand: Isometry3<f64>,
     },
 }
+
+/// How far beyond the box around a part's own points the other cameras' points may lie and
+/// still be the part's (its far side), metres.
+const FUSION_MARGIN: f64 = 0.015;
 
 /// Distance from the hand (TCP) within which points count toward the held object in a view
 /// taken after the grasp, metres.
@@ -537,8 +541,26 @@ fn ground_task_elements<V: Vlm>(
         for &p in picked {
             let Some(mask) = parts.mask(p) else { continue };
             let name = format!("object {object}, part {p}");
-            let model = model_part(&name, mask, &view.cloud, &view_info, &settings.modelling)
-                .map_err(|e| PipelineError::component(Stage::Modelling, e))?;
+            // The other cameras' points of the part (its far side) join the fits.
+            let table = grasp
+                .table
+                .as_ref()
+                .map(|t| (t.plane.normal.into_inner(), t.plane.d));
+            let extra = view.fused_points(
+                mask,
+                FUSION_MARGIN,
+                table.as_ref().map(|(n, d)| (n, *d)),
+                settings.grounding.objects.min_height,
+            );
+            let model = model_part_with(
+                &name,
+                mask,
+                &view.cloud,
+                &view_info,
+                &settings.modelling,
+                &extra,
+            )
+            .map_err(|e| PipelineError::component(Stage::Modelling, e))?;
             elements.push(TaskElement {
                 id: (elements.len() + 1).to_string(),
                 object: *object,

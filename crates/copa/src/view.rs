@@ -23,6 +23,9 @@ pub struct View {
     pub world_from_camera: Isometry3<f64>,
     /// Pixels of the robot itself, left out of every stage (see [`View::ignoring`]).
     pub robot: Option<Mask>,
+    /// Further cameras of the same moment, whose points join this view's where a part is
+    /// modelled (see [`View::fused_points`]).
+    pub others: Vec<View>,
 }
 
 impl View {
@@ -62,7 +65,92 @@ impl View {
             camera: frame.camera,
             world_from_camera: frame.world_from_camera,
             robot: None,
+            others: Vec::new(),
         })
+    }
+
+    /// The view with `others` as further cameras of the same moment.
+    #[must_use]
+    pub fn with_others(mut self, others: Vec<View>) -> View {
+        self.others = others;
+        self
+    }
+
+    /// The points the other cameras see of what `mask` covers in this view: points of theirs
+    /// that project into the mask, lie on or behind the surface this camera sees there (the far
+    /// side of the part), within `margin` of the box around this view's points of the mask, and
+    /// more than `min_height` above `table` (a plane `n . p + d = 0` with `n` up) when given.
+    #[must_use]
+    pub fn fused_points(
+        &self,
+        mask: &Mask,
+        margin: f64,
+        table: Option<(&nalgebra::Vector3<f64>, f64)>,
+        min_height: f64,
+    ) -> Vec<Point3<f64>> {
+        if self.others.is_empty()
+            || (mask.width(), mask.height()) != (self.cloud.width(), self.cloud.height())
+        {
+            return Vec::new();
+        }
+        let w = self.cloud.width();
+        let own: Vec<Point3<f64>> = mask
+            .pixels()
+            .filter_map(|(u, v)| self.cloud.points().get(v * w + u).copied())
+            .filter(copa_geom::cloud::is_finite)
+            .collect();
+        let Some(first) = own.first() else {
+            return Vec::new();
+        };
+        let (mut lo, mut hi) = (first.coords, first.coords);
+        for p in &own {
+            lo = lo.inf(&p.coords);
+            hi = hi.sup(&p.coords);
+        }
+        let pad = nalgebra::Vector3::repeat(margin);
+        let (lo, hi) = (lo - pad, hi + pad);
+        let camera_from_world = self.world_from_camera.inverse();
+        let tolerance = 0.005;
+        let mut out = Vec::new();
+        for other in &self.others {
+            for p in other.cloud.points() {
+                if !copa_geom::cloud::is_finite(p)
+                    || p.coords
+                        .iter()
+                        .zip(lo.iter().zip(hi.iter()))
+                        .any(|(c, (l, h))| c < l || c > h)
+                {
+                    continue;
+                }
+                if let Some((n, d)) = table
+                    && n.dot(&p.coords) + d <= min_height
+                {
+                    continue;
+                }
+                let c = camera_from_world * p;
+                let Some(px) = self.camera.project(&c) else {
+                    continue;
+                };
+                let (u, v) = (px.x.round(), px.y.round());
+                if u < 0.0 || v < 0.0 || u as usize >= w || v as usize >= self.cloud.height() {
+                    continue;
+                }
+                let (u, v) = (u as usize, v as usize);
+                if !mask.get(u, v) {
+                    continue;
+                }
+                // On or behind this camera's surface at that pixel.
+                let surface = self.cloud.points()[v * w + u];
+                if copa_geom::cloud::is_finite(&surface) {
+                    let seen = (camera_from_world * surface).z;
+                    if c.z < seen - tolerance {
+                        continue;
+                    }
+                }
+                out.push(*p);
+            }
+        }
+        out
     }
 
     /// The view with the robot's own pixels left out: a view taken after the grasp sees the arm
