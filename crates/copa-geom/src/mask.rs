@@ -318,17 +318,22 @@ impl Mask {
     /// takes the mean of the two middle values. The result therefore always lies in the mask even
     /// when the maximal set is not convex (two equal blobs, a ridge along an L-shape).
     pub fn deepest_point(&self) -> Option<(usize, usize)> {
-        let d = self.distance_transform_squared();
+        // The transform on the mask's bounding box alone gives the same distances there: outside
+        // the box every pixel is unset, and the box's own border stands in for them (a pixel
+        // beyond it is never nearer than the border pixel clamped toward it).
+        let (u0, v0, u1, v1) = self.bounding_box()?;
+        let w = u1 - u0 + 1;
+        let boxed = Mask::from_fn(w, v1 - v0 + 1, |u, v| self.get(u0 + u, v0 + v));
+        let d = boxed.distance_transform_squared();
         let max = d.iter().copied().fold(0.0f64, f64::max);
         if max <= 0.0 {
             return None;
         }
-        let w = self.width;
         let best: Vec<(usize, usize)> = d
             .iter()
             .enumerate()
             .filter(|(_, x)| **x == max)
-            .map(|(i, _)| (i % w, i / w))
+            .map(|(i, _)| (u0 + i % w, v0 + i / w))
             .collect();
         if best.len() == 1 {
             return best.first().copied();
@@ -360,14 +365,23 @@ impl Mask {
 
     /// The inclusive bounding box `(u_min, v_min, u_max, v_max)` of the set pixels; `None` if empty.
     pub fn bounding_box(&self) -> Option<(usize, usize, usize, usize)> {
-        let mut bb: Option<(usize, usize, usize, usize)> = None;
-        for (u, v) in self.pixels() {
-            bb = Some(match bb {
-                None => (u, v, u, v),
-                Some((u0, v0, u1, v1)) => (u0.min(u), v0.min(v), u1.max(u), v1.max(v)),
-            });
+        let w = self.width;
+        if w == 0 {
+            return None;
         }
-        bb
+        let rows: Vec<&[bool]> = self.data.chunks_exact(w).collect();
+        let v0 = rows.iter().position(|r| r.contains(&true))?;
+        let v1 = rows.iter().rposition(|r| r.contains(&true))?;
+        let (mut u0, mut u1) = (w, 0);
+        for r in &rows[v0..=v1] {
+            if let Some(a) = r.iter().position(|&b| b) {
+                u0 = u0.min(a);
+            }
+            if let Some(b) = r.iter().rposition(|&b| b) {
+                u1 = u1.max(b);
+            }
+        }
+        Some((u0, v0, u1, v1))
     }
 
     /// Pixel-wise AND. The result has `self`'s size; pixels of `other` outside its own image count as

@@ -384,3 +384,68 @@ fn timing_open5_640x480() {
         d.iter().copied().fold(0.0, f64::max)
     );
 }
+
+/// The deepest point and bounding box by the definitions, on the whole image.
+fn reference_deepest(m: &Mask) -> Option<(usize, usize)> {
+    let d = m.distance_transform_squared();
+    let max = d.iter().copied().fold(0.0f64, f64::max);
+    if max <= 0.0 {
+        return None;
+    }
+    let w = m.width();
+    let best: Vec<(usize, usize)> = (0..d.len())
+        .filter(|&i| d[i] == max)
+        .map(|i| (i % w, i / w))
+        .collect();
+    let median = |mut xs: Vec<usize>| -> f64 {
+        xs.sort_unstable();
+        let k = xs.len() / 2;
+        if xs.len() % 2 == 1 {
+            xs[k] as f64
+        } else {
+            (xs[k - 1] + xs[k]) as f64 / 2.0
+        }
+    };
+    let (mu, mv) = (
+        median(best.iter().map(|p| p.0).collect()),
+        median(best.iter().map(|p| p.1).collect()),
+    );
+    let mut pick = None;
+    let mut pick_d = f64::INFINITY;
+    for &(u, v) in &best {
+        let dd = (u as f64 - mu).powi(2) + (v as f64 - mv).powi(2);
+        if dd < pick_d {
+            pick_d = dd;
+            pick = Some((u, v));
+        }
+    }
+    pick
+}
+
+#[test]
+fn deepest_point_and_bounding_box_match_their_definitions_on_random_masks() {
+    let mut rng = Pcg64::seed_from_u64(11);
+    for seed in 0..4 {
+        for m in random_masks(seed) {
+            assert_eq!(m.deepest_point(), reference_deepest(&m));
+            let px: Vec<(usize, usize)> = m.pixels().collect();
+            let bb = (!px.is_empty()).then(|| {
+                (
+                    px.iter().map(|p| p.0).min().unwrap_or(0),
+                    px.iter().map(|p| p.1).min().unwrap_or(0),
+                    px.iter().map(|p| p.0).max().unwrap_or(0),
+                    px.iter().map(|p| p.1).max().unwrap_or(0),
+                )
+            });
+            assert_eq!(m.bounding_box(), bb);
+        }
+    }
+    // Small blobs away from the border, where the box is much smaller than the image.
+    for _ in 0..50 {
+        let (cu, cv) = (rng.random_range(5..55), rng.random_range(5..35));
+        let m = Mask::from_fn(60, 40, |u, v| {
+            u.abs_diff(cu) <= 4 && v.abs_diff(cv) <= 3 && rng.random_bool(0.8)
+        });
+        assert_eq!(m.deepest_point(), reference_deepest(&m));
+    }
+}

@@ -230,6 +230,9 @@ impl View<'_> {
     ) -> (usize, usize) {
         let (u0, v0, u1, v1) = self.footprint(world_from_hand, b);
         let hand_from_world = world_from_hand.inverse();
+        // As a matrix: a rotation matrix times a point is cheaper than a quaternion rotation.
+        let rot = hand_from_world.rotation.to_rotation_matrix().into_inner();
+        let shift = hand_from_world.translation.vector;
         let w = self.cloud.width();
         let pts = self.cloud.points();
         let (mut n, mut t) = (0, 0);
@@ -238,7 +241,7 @@ impl View<'_> {
             let mut u = u0;
             while u <= u1 {
                 let p = pts[v * w + u];
-                if p.x.is_finite() && b.contains(&(hand_from_world * p).coords) {
+                if p.x.is_finite() && b.contains(&(rot * p.coords + shift)) {
                     n += 1;
                     if target.is_some_and(|m| m.data()[v * w + u]) {
                         t += 1;

@@ -105,9 +105,16 @@ fn group_pieces(view: &View, pieces: &[Segment], g: &GroundingSettings) -> Vec<V
         }
         i
     }
+    // Pieces whose boxes are farther apart than the band (twice, one per piece) cannot touch.
+    let boxes: Vec<_> = pieces.iter().map(|p| p.mask.bounding_box()).collect();
+    let r = 2 * g.touch_band;
+    let near = |i: usize, j: usize| match (boxes[i], boxes[j]) {
+        (Some(a), Some(b)) => !(a.0 > b.2 + r || b.0 > a.2 + r || a.1 > b.3 + r || b.1 > a.3 + r),
+        _ => false,
+    };
     for i in 0..n {
         for j in i + 1..n {
-            if touching(view, &pieces[i].mask, &pieces[j].mask, g) {
+            if near(i, j) && touching(view, &pieces[i].mask, &pieces[j].mask, g) {
                 let (a, b) = (root(&mut parent, i), root(&mut parent, j));
                 parent[a.max(b)] = a.min(b);
             }
