@@ -1,14 +1,33 @@
 //! `copa._native`: the private native module behind the `copa` Python package.
 //!
 //! Thin wrappers over the Rust crates: numpy arrays in and out (f64 for geometry, f32 depth in metres
-//! with NaN for no reading), Rust errors mapped to the `copa.CopaError` tree, the GIL released during
-//! long computations. Conventions are copa's: SI units, world = robot base frame, optical camera frame,
-//! SE(3) tangents ordered (omega, v), 4x4 homogeneous matrices for poses, joint vectors in radians
-//! in the planned chain's joint order (`PlanningScene`, see the `planning` module).
+//! with NaN for no reading), Rust errors mapped to the `copa.CopaError` tree (`errors.rs`), the GIL
+//! released during long computations. Conventions are copa's: SI units, world = robot base frame,
+//! optical camera frame, SE(3) tangents ordered (omega, v), 4x4 homogeneous matrices for poses,
+//! joint vectors in radians in the chain's joint order.
+//!
+//! - this file: geometry (SE(3), clouds, planes, part modelling, capture folders, masks);
+//! - `capture.rs`: `CameraFrame`, `Observation`, `open_capture`, `write_capture`;
+//! - `pipeline.rs`: `Vlm` (providers, replay, the oracle), `PipelineSettings`, `grasp`, `motion`,
+//!   `plan_grasp`, `plan_motion` and `run`;
+//! - `robot.rs`: `Robot` (FK, Jacobian, IK); `constraints.rs`: `parse_constraints`, `solve`;
+//! - `planning.rs`: `PlanningScene` (MoveIt scenes, collision checks, RRT-Connect).
+//!
+//! ```python
+//! import copa
+//! vlm = copa.Vlm.open("replay:fixtures/vlm/tabletop_pipeline.jsonl")
+//! r = copa.run(vlm, "hammer the nail into the block", "fixtures/captures/tabletop")
+//! print(r.grasp.part_name, r.execution.positions.shape)
+//! ```
 
 use std::path::PathBuf;
 
+mod capture;
+mod constraints;
+mod errors;
+mod pipeline;
 mod planning;
+mod robot;
 
 use copa_geom::camera::PinholeCamera;
 use copa_geom::cloud::OrganizedCloud;
@@ -35,34 +54,22 @@ create_exception!(
     PyException,
     "Base class of every copa error."
 );
-create_exception!(
-    _native,
-    GeometryError,
-    CopaError,
-    "A geometric computation got unusable input."
-);
-create_exception!(
-    _native,
-    CaptureError,
-    CopaError,
-    "A capture file or folder could not be read."
-);
 
-fn geom_err(e: copa_geom::GeomError) -> PyErr {
-    GeometryError::new_err(e.to_string())
+pub(crate) fn geom_err(e: copa_geom::GeomError) -> PyErr {
+    errors::geometry_error(e.to_string())
 }
 
-fn capture_err(e: copa_capture::CaptureError) -> PyErr {
-    CaptureError::new_err(e.to_string())
+pub(crate) fn capture_err(e: copa_capture::CaptureError) -> PyErr {
+    errors::capture_error(e.to_string())
 }
 
-fn shape_err(what: &str, expected: &str, got: &[usize]) -> PyErr {
-    GeometryError::new_err(format!(
+pub(crate) fn shape_err(what: &str, expected: &str, got: &[usize]) -> PyErr {
+    errors::geometry_error(format!(
         "{what}: expected an array of shape {expected}, got {got:?}"
     ))
 }
 
-fn vector6(name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<Vector6<f64>> {
+pub(crate) fn vector6(name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<Vector6<f64>> {
     let v = a.as_array();
     if v.len() != 6 {
         return Err(shape_err(name, "(6,)", a.shape()));
@@ -70,7 +77,7 @@ fn vector6(name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<Vector6<f64>> 
     Ok(Vector6::from_iterator(v.iter().copied()))
 }
 
-fn vector3(name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<Vector3<f64>> {
+pub(crate) fn vector3(name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<Vector3<f64>> {
     let v = a.as_array();
     if v.len() != 3 {
         return Err(shape_err(name, "(3,)", a.shape()));
@@ -78,21 +85,21 @@ fn vector3(name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<Vector3<f64>> 
     Ok(Vector3::new(v[0], v[1], v[2]))
 }
 
-fn pose(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Isometry3<f64>> {
+pub(crate) fn pose(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Isometry3<f64>> {
     let m = a.as_array();
     if m.shape() != [4, 4] {
         return Err(shape_err(name, "(4, 4)", a.shape()));
     }
     let m4 = Matrix4::from_fn(|i, j| m[[i, j]]);
     if m4.iter().any(|x| !x.is_finite()) {
-        return Err(GeometryError::new_err(format!(
+        return Err(errors::geometry_error(format!(
             "{name}: contains a non-finite value"
         )));
     }
     let r: Matrix3<f64> = m4.fixed_view::<3, 3>(0, 0).into_owned();
     let err = (r.transpose() * r - Matrix3::identity()).abs().max();
     if err > 1e-6 || r.determinant() <= 0.0 {
-        return Err(GeometryError::new_err(format!(
+        return Err(errors::geometry_error(format!(
             "{name}: the upper-left 3x3 block is not a rotation (|R^T R - I| = {err:.2e})"
         )));
     }
@@ -103,11 +110,11 @@ fn pose(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Isometry3<f64>> {
     ))
 }
 
-fn matrix4_out<'py>(py: Python<'py>, m: &Matrix4<f64>) -> Bound<'py, PyArray2<f64>> {
+pub(crate) fn matrix4_out<'py>(py: Python<'py>, m: &Matrix4<f64>) -> Bound<'py, PyArray2<f64>> {
     Array2::from_shape_fn((4, 4), |(i, j)| m[(i, j)]).into_pyarray(py)
 }
 
-fn vec_out<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
+pub(crate) fn vec_out<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
     Array1::from_vec(v.to_vec()).into_pyarray(py)
 }
 
@@ -239,7 +246,7 @@ fn model_part_py<'py>(
     seed: u64,
 ) -> PyResult<Bound<'py, PyDict>> {
     if mask.shape() != depth.shape() {
-        return Err(GeometryError::new_err(format!(
+        return Err(errors::geometry_error(format!(
             "mask {name:?} has shape {:?}, depth has {:?}",
             mask.shape(),
             depth.shape()
@@ -318,10 +325,10 @@ fn read_capture_folder<'py>(
     let out = PyDict::new(py);
     out.set_item("frame", &f.name)?;
     let rgb = Array3::from_shape_vec((h, w, 3), f.rgb.data)
-        .map_err(|e| CaptureError::new_err(format!("colour image: {e}")))?;
+        .map_err(|e| errors::capture_error(format!("colour image: {e}")))?;
     out.set_item("rgb", rgb.into_pyarray(py))?;
     let depth = Array2::from_shape_vec((h, w), f.depth)
-        .map_err(|e| CaptureError::new_err(format!("depth image: {e}")))?;
+        .map_err(|e| errors::capture_error(format!("depth image: {e}")))?;
     out.set_item("depth", depth.into_pyarray(py))?;
     out.set_item("fx", f.camera.fx)?;
     out.set_item("fy", f.camera.fy)?;
@@ -339,7 +346,7 @@ fn read_capture_folder<'py>(
 fn read_mask<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyArray2<bool>>> {
     let m = copa_capture::images::read_mask(&path).map_err(capture_err)?;
     let a = Array2::from_shape_vec((m.height(), m.width()), m.data().to_vec())
-        .map_err(|e| CaptureError::new_err(format!("{}: {e}", path.display())))?;
+        .map_err(|e| errors::capture_error(format!("{}: {e}", path.display())))?;
     Ok(a.into_pyarray(py))
 }
 
@@ -348,9 +355,12 @@ fn read_mask<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyArray
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add("CopaError", py.get_type::<CopaError>())?;
-    m.add("GeometryError", py.get_type::<GeometryError>())?;
-    m.add("CaptureError", py.get_type::<CaptureError>())?;
+    errors::add(m)?;
     planning::add_errors(m)?;
+    capture::add(m)?;
+    pipeline::add(m)?;
+    robot::add(m)?;
+    constraints::add(m)?;
     m.add_class::<planning::PyPlanningScene>()?;
     m.add_function(wrap_pyfunction!(se3_exp, m)?)?;
     m.add_function(wrap_pyfunction!(se3_log, m)?)?;

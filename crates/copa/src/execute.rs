@@ -24,7 +24,10 @@ use copa_plan::{
 use copa_robot::{Chain, IkMode, IkSettings, IkSolver};
 use nalgebra::{Isometry3, Point3, Vector3};
 
+use copa_geom::mask::Mask;
+
 use crate::error::{PipelineError, Stage};
+use crate::grasping::GraspOutcome;
 use crate::run::Run;
 use crate::view::View;
 
@@ -105,7 +108,7 @@ pub struct Execution {
     pub plan_seconds: f64,
 }
 
-fn component(stage: Stage, e: impl std::fmt::Display) -> PipelineError {
+pub(crate) fn component(stage: Stage, e: impl std::fmt::Display) -> PipelineError {
     PipelineError::component(stage, e)
 }
 
@@ -119,26 +122,57 @@ fn world_of(
     settings: &ExecutionSettings,
     with_object: bool,
 ) -> Result<(World, Vec<Point3<f64>>), PipelineError> {
-    let up = run.grasp.up();
-    let table_point = match &run.grasp.table {
+    world_filtered(
+        view,
+        others,
+        &run.grasp,
+        Some(&run.grasp.object_mask),
+        settings,
+        with_object,
+        &|_| false,
+    )
+}
+
+/// The table point under the grasp (on the fitted plane) and the table's up direction.
+pub(crate) fn table_frame(grasp: &GraspOutcome) -> (Point3<f64>, Vector3<f64>) {
+    let up = grasp.up();
+    let table_point = match &grasp.table {
         Some(t) => {
-            let c = run.grasp.grasp.centre();
+            let c = grasp.grasp.centre();
             c - t.plane.normal.into_inner() * t.plane.signed_distance(&c)
         }
         None => Point3::origin(),
     };
+    (table_point, up)
+}
+
+/// [`world_of`] with the grasped object's pixels given by `object_mask` (`None`: the view shows
+/// no pixel of the grasped object where the grasp saw it) and every point for which `ignore`
+/// holds left out (the robot itself, the object in the hand).
+pub(crate) fn world_filtered(
+    view: &View,
+    others: &[View],
+    grasp: &GraspOutcome,
+    object_mask: Option<&Mask>,
+    settings: &ExecutionSettings,
+    with_object: bool,
+    ignore: &dyn Fn(&Point3<f64>) -> bool,
+) -> Result<(World, Vec<Point3<f64>>), PipelineError> {
+    let (table_point, up) = table_frame(grasp);
     let height = |p: &Point3<f64>| (p - table_point).dot(&up);
-    let object = run.grasp.object_mask.dilate(settings.object_dilation);
+    let object = object_mask.map(|m| m.dilate(settings.object_dilation));
     let w = view.cloud.width();
     let mut scene = Vec::new();
     let mut near_object = Vec::new();
     let mut held = Vec::new();
     for (i, p) in view.cloud.points().iter().enumerate() {
-        if !copa_geom::cloud::is_finite(p) || height(p) < settings.table_margin {
+        if !copa_geom::cloud::is_finite(p) || height(p) < settings.table_margin || ignore(p) {
             continue;
         }
-        if object.get(i % w, i / w) {
-            if run.grasp.object_mask.get(i % w, i / w) {
+        if let (Some(object), Some(mask)) = (&object, object_mask)
+            && object.get(i % w, i / w)
+        {
+            if mask.get(i % w, i / w) {
                 held.push(*p);
             }
             near_object.push(*p);
@@ -168,7 +202,7 @@ fn world_of(
     }
     for other in others {
         for p in other.cloud.points() {
-            if !copa_geom::cloud::is_finite(p) || height(p) < settings.table_margin {
+            if !copa_geom::cloud::is_finite(p) || height(p) < settings.table_margin || ignore(p) {
                 continue;
             }
             if held_cells.contains(&cell(p)) {
@@ -202,7 +236,7 @@ fn world_of(
 }
 
 /// The grasped object as a box in the hand frame around its points.
-fn attached_box(
+pub(crate) fn attached_box(
     held: &[Point3<f64>],
     world_from_hand: &Isometry3<f64>,
     link_from_tcp: &Isometry3<f64>,
@@ -410,7 +444,7 @@ pub fn plan_execution(
 
 /// IK for one pose: the first solution from `seed` when it is free, else the free one nearest
 /// `seed` among the distinct solutions the whole budget finds.
-fn solve_pose(
+pub(crate) fn solve_pose(
     ik: &mut IkSolver,
     settings: &ExecutionSettings,
     checker: &Checker,
@@ -474,7 +508,7 @@ fn describe_validity(checker: &Checker, q: &[f64]) -> String {
     }
 }
 
-fn describe_status(plan: &SegmentPlan) -> String {
+pub(crate) fn describe_status(plan: &SegmentPlan) -> String {
     let r = &plan.report;
     let what = match &r.status {
         PlanStatus::Solved => "solved".to_owned(),
@@ -489,7 +523,7 @@ fn describe_status(plan: &SegmentPlan) -> String {
 }
 
 /// Joins the motions' trajectories end to end.
-fn join(motions: &[Motion], joint_names: &[String]) -> Trajectory {
+pub(crate) fn join(motions: &[Motion], joint_names: &[String]) -> Trajectory {
     let mut out = Trajectory {
         joint_names: joint_names.to_vec(),
         times: Vec::new(),

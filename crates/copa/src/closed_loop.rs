@@ -1,0 +1,877 @@
+//! The pipeline one step at a time, for a robot that acts between the steps: plan the grasp
+//! from the first view (O0), execute it, look again (O1), then plan the post-grasp motion from
+//! the arm's *current* configuration with the object in the hand.
+//!
+//! - [`plan_grasp`]: the arm from its start through pre-grasp, grasp and lift. The hand and
+//!   fingers may touch the grasped object until they close on it; from the grasp on it rides in
+//!   the hand as a box fitted to its points.
+//! - [`plan_motion`]: from the configuration after the lift through P1..PN, the grasped object
+//!   attached. O1 sees the arm and the object it holds, so the collision world leaves out the
+//!   points inside the robot's spheres at the start configuration and the points inside the held
+//!   object's box there, both padded ([`SelfFilter`]), as MoveIt's self filter does.
+//! - [`run_capture`]: the whole `copa run` on an observation (views, both modules, execution,
+//!   the trajectory image, `plan.json` and the Foxglove MCAP), shared by the command line and the
+//!   Python package; [`start_configuration`] and [`plan_document`] are its parts.
+//!
+//! Frames and units are the crate's: world = robot base frame, metres, radians, seconds; joint
+//! vectors follow the planned chain's joint order.
+
+use std::path::Path;
+use std::time::Instant;
+
+use copa_capture::Observation;
+use copa_capture::mcap_out::{FoxgloveWriteOptions, FoxgloveWriter};
+use copa_capture::plan::{JointTrajectory, Plan, Timing, TrajectoryPoint};
+use copa_constraints::{Gripper, PoseStep};
+use copa_plan::{Checker, RobotCollision, ShapeSpec};
+use copa_robot::{Chain, IkSolver};
+use copa_vlm::{Blocking, Vlm};
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use crate::error::{PipelineError, Stage};
+use crate::execute::{
+    Execution, ExecutionSettings, Motion, attached_box, component, describe_status, join,
+    plan_execution, solve_pose, world_filtered,
+};
+use crate::grasping::GraspOutcome;
+use crate::motion::MotionOutcome;
+use crate::run::{Failure, PipelineSettings, Run};
+use crate::view::View;
+
+/// How much of a view counts as the robot itself and as the object in its hand.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SelfFilter {
+    /// Points within this distance of the robot's coarse collision spheres at the start
+    /// configuration are the robot's, metres.
+    pub robot_padding: f64,
+    /// Points within this distance of the held object's box at the start configuration are the
+    /// object's, metres.
+    pub held_padding: f64,
+}
+
+impl Default for SelfFilter {
+    fn default() -> Self {
+        SelfFilter {
+            robot_padding: 0.02,
+            held_padding: 0.02,
+        }
+    }
+}
+
+/// The robot's coarse spheres at `q`, in the world frame, radii padded: `(centre, radius)`.
+///
+/// # Errors
+/// [`PipelineError::Component`] for a configuration of the wrong length.
+pub fn robot_spheres(
+    robot: &RobotCollision,
+    q: &[f64],
+    padding: f64,
+) -> Result<Vec<(Point3<f64>, f64)>, PipelineError> {
+    let poses = robot
+        .link_poses(q)
+        .map_err(|e| component(Stage::Planning, e))?;
+    let mut out = Vec::new();
+    for (link, world_from_link) in &poses {
+        let Some(s) = robot.link_spheres(link) else {
+            continue;
+        };
+        let spheres = if s.coarse.is_empty() {
+            &s.spheres
+        } else {
+            &s.coarse
+        };
+        out.extend(
+            spheres
+                .iter()
+                .map(|sp| (world_from_link * sp.center, (sp.radius + padding).max(0.0))),
+        );
+    }
+    Ok(out)
+}
+
+/// A test for "this point is the robot's": inside one of [`robot_spheres`].
+fn inside_any(spheres: &[(Point3<f64>, f64)], p: &Point3<f64>) -> bool {
+    spheres.iter().any(|(c, r)| (p - c).norm_squared() <= r * r)
+}
+
+/// Whether `p` lies inside the box `half` (padded by `pad`) at `world_from_box`.
+fn inside_box(
+    world_from_box: &Isometry3<f64>,
+    half: &Vector3<f64>,
+    pad: f64,
+    p: &Point3<f64>,
+) -> bool {
+    let l = world_from_box.inverse_transform_point(p);
+    l.x.abs() <= half.x + pad && l.y.abs() <= half.y + pad && l.z.abs() <= half.z + pad
+}
+
+/// The grasped object's points, seen in the grasp's view.
+fn held_points(grasp_view: &View, grasp: &GraspOutcome) -> Vec<Point3<f64>> {
+    let w = grasp_view.cloud.width();
+    let (table_point, up) = crate::execute::table_frame(grasp);
+    grasp_view
+        .cloud
+        .points()
+        .iter()
+        .enumerate()
+        .filter(|(i, p)| {
+            copa_geom::cloud::is_finite(p)
+                && grasp.object_mask.get(i % w, i / w)
+                && (*p - table_point).dot(&up) >= 0.0
+        })
+        .map(|(_, p)| *p)
+        .collect()
+}
+
+/// Whether two views are the same camera (name, size and pose), so that the grasp's masks
+/// index the same pixels.
+fn same_camera(a: &View, b: &View) -> bool {
+    a.name == b.name
+        && a.cloud.width() == b.cloud.width()
+        && a.cloud.height() == b.cloud.height()
+        && (a.world_from_camera.to_homogeneous() - b.world_from_camera.to_homogeneous())
+            .abs()
+            .max()
+            < 1e-9
+}
+
+/// The IK solver of the TCP and `panda_hand -> TCP`.
+fn tcp_solver(
+    robot: &RobotCollision,
+    settings: &ExecutionSettings,
+) -> Result<(IkSolver, Isometry3<f64>), PipelineError> {
+    let chain = robot.chain();
+    let tcp_chain = Chain::new(robot.robot(), chain.base(), &settings.tcp_link)
+        .map_err(|e| component(Stage::Ik, e))?;
+    let q = chain.mid_limits();
+    let hand = chain.fk_isometry(&q).map_err(|e| component(Stage::Ik, e))?;
+    let tcp = tcp_chain
+        .fk_isometry(&q)
+        .map_err(|e| component(Stage::Ik, e))?;
+    let ik = IkSolver::new(tcp_chain, settings.ik.clone()).map_err(|e| component(Stage::Ik, e))?;
+    Ok((ik, hand.inverse() * tcp))
+}
+
+fn check_start(robot: &RobotCollision, start: &[f64]) -> Result<(), PipelineError> {
+    if start.len() != robot.dof() || start.iter().any(|x| !x.is_finite()) {
+        return Err(PipelineError::Input {
+            stage: Stage::Planning,
+            message: format!(
+                "start configuration: expected {} finite joint values, got {:?}",
+                robot.dof(),
+                start
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Plans a motion into each configuration in turn from `start` and joins them.
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    robot: &RobotCollision,
+    link_from_tcp: &Isometry3<f64>,
+    start: Vec<f64>,
+    configurations: Vec<(String, Vec<f64>, Gripper)>,
+    checkers: &[&Checker],
+    holding: &[bool],
+    steps: Vec<PoseStep>,
+    alternative: Option<usize>,
+    ik_seconds: f64,
+    settings: &ExecutionSettings,
+) -> Result<Execution, PipelineError> {
+    let t_plan = Instant::now();
+    let mut motions = Vec::with_capacity(configurations.len());
+    let mut from = start.clone();
+    for (k, (name, q, _)) in configurations.iter().enumerate() {
+        let mut planner = settings.planner.clone();
+        planner.seed = settings.planner.seed.wrapping_add(k as u64);
+        let plan = copa_plan::plan(checkers[k], &from, std::slice::from_ref(q), &planner).map_err(
+            |e| PipelineError::NoPath {
+                pose: name.clone(),
+                detail: e.to_string(),
+            },
+        )?;
+        if plan.trajectory.is_none() {
+            return Err(PipelineError::NoPath {
+                pose: name.clone(),
+                detail: describe_status(&plan),
+            });
+        }
+        from.clone_from(q);
+        motions.push(Motion {
+            to: name.clone(),
+            holding: holding[k],
+            plan,
+        });
+    }
+    let plan_seconds = t_plan.elapsed().as_secs_f64();
+    let chain = robot.chain();
+    let trajectory = join(&motions, chain.joint_names());
+    let hand_path = trajectory
+        .positions
+        .iter()
+        .filter_map(|q| chain.fk_isometry(q).ok())
+        .map(|t| Point3::from((t * link_from_tcp).translation.vector))
+        .collect();
+    Ok(Execution {
+        joint_names: chain.joint_names().to_vec(),
+        start,
+        configurations,
+        motions,
+        trajectory,
+        hand_path,
+        steps,
+        alternative,
+        ik_seconds,
+        plan_seconds,
+    })
+}
+
+/// The checkers of the grasp: before the fingers close (the hand may touch the object) and
+/// after (the object in the hand), and the held object.
+fn grasp_checkers(
+    view: &View,
+    others: &[View],
+    grasp: &GraspOutcome,
+    robot: &RobotCollision,
+    link_from_tcp: &Isometry3<f64>,
+    settings: &ExecutionSettings,
+    ignore: &dyn Fn(&Point3<f64>) -> bool,
+) -> Result<(Checker, Checker), PipelineError> {
+    let (world_before, held) = world_filtered(
+        view,
+        others,
+        grasp,
+        Some(&grasp.object_mask),
+        settings,
+        true,
+        ignore,
+    )?;
+    let (world_after, _) = world_filtered(
+        view,
+        others,
+        grasp,
+        Some(&grasp.object_mask),
+        settings,
+        false,
+        ignore,
+    )?;
+    let mut before = Checker::new(world_before, robot.clone());
+    for link in ["panda_hand", "panda_leftfinger", "panda_rightfinger"] {
+        before.allow(link, "object");
+    }
+    before.allow("panda_link0", "table");
+    let mut after = Checker::new(world_after, robot.clone());
+    after.allow("panda_link0", "table");
+    if let Some(obj) = attached_box(&held, &grasp.grasp.world_from_hand, link_from_tcp) {
+        after
+            .attach(&obj)
+            .map_err(|e| component(Stage::Planning, e))?;
+    }
+    Ok((before, after))
+}
+
+/// Plans the grasp: from `start` (`None`: [`ExecutionSettings::start`]) through pre-grasp,
+/// grasp and lift, on the collision world of `view` (the view the grasp was chosen in) and
+/// `others`. Points inside the robot's spheres at `start` are left out (see [`SelfFilter`]).
+/// The configurations are named `pre-grasp`, `grasp` and `lift`; the gripper closes at `grasp`.
+///
+/// # Errors
+/// [`PipelineError::Input`] for a bad start, [`PipelineError::Unreachable`],
+/// [`PipelineError::NoPath`], [`PipelineError::Component`] as [`plan_execution`].
+pub fn plan_grasp(
+    view: &View,
+    others: &[View],
+    grasp: &GraspOutcome,
+    robot: &RobotCollision,
+    start: Option<&[f64]>,
+    settings: &ExecutionSettings,
+    filter: &SelfFilter,
+) -> Result<Execution, PipelineError> {
+    let start: Vec<f64> = start.map_or_else(|| settings.start.clone(), <[f64]>::to_vec);
+    check_start(robot, &start)?;
+    let (mut ik, link_from_tcp) = tcp_solver(robot, settings)?;
+    let spheres = robot_spheres(robot, &start, filter.robot_padding)?;
+    let ignore = |p: &Point3<f64>| inside_any(&spheres, p);
+    let (before, after) = grasp_checkers(
+        view,
+        others,
+        grasp,
+        robot,
+        &link_from_tcp,
+        settings,
+        &ignore,
+    )?;
+    let poses = [
+        ("pre-grasp", grasp.pre_grasp, Gripper::Open, &before),
+        (
+            "grasp",
+            grasp.grasp.world_from_hand,
+            Gripper::Closed,
+            &before,
+        ),
+        ("lift", grasp.lift, Gripper::Closed, &after),
+    ];
+    let t_ik = Instant::now();
+    let mut configurations = Vec::with_capacity(3);
+    let mut seed = start.clone();
+    for (name, pose, gripper, checker) in &poses {
+        let q = solve_pose(&mut ik, settings, checker, name, pose, &seed)?;
+        seed.clone_from(&q);
+        configurations.push(((*name).to_owned(), q, *gripper));
+    }
+    let ik_seconds = t_ik.elapsed().as_secs_f64();
+    finish(
+        robot,
+        &link_from_tcp,
+        start,
+        configurations,
+        &[&before, &before, &after],
+        &[false, false, true],
+        Vec::new(),
+        None,
+        ik_seconds,
+        settings,
+    )
+}
+
+/// Plans the post-grasp motion: from `start` (the arm's current configuration, after the lift)
+/// through P1..PN of `motion`, the grasped object attached to the hand as a box fitted to its
+/// points in `grasp_view` (the view the grasp was chosen in).
+///
+/// The collision world is `view` (O1) and `others`: the table, and the points above it except
+/// those inside the robot's spheres at `start` and inside the held object's box at `start`
+/// (both padded, see [`SelfFilter`]); when `view` is the grasp's own camera, the grasped
+/// object's pixels are left out too (the object has left them). The motion to P1 keeps the held
+/// object clear of everything; the follow-up actions may touch the scene (not the table, not the
+/// arm). When P1..PN as solved cannot be reached, [`MotionOutcome::alternatives`] are tried in
+/// order, as [`plan_execution`] does.
+///
+/// # Errors
+/// [`PipelineError::Input`] for a bad start, [`PipelineError::Unreachable`] (the first
+/// sequence's error when no alternative is reachable), [`PipelineError::NoPath`],
+/// [`PipelineError::Component`].
+#[allow(clippy::too_many_arguments)]
+pub fn plan_motion(
+    view: &View,
+    others: &[View],
+    grasp_view: &View,
+    grasp: &GraspOutcome,
+    motion: &MotionOutcome,
+    robot: &RobotCollision,
+    start: &[f64],
+    settings: &ExecutionSettings,
+    filter: &SelfFilter,
+) -> Result<Execution, PipelineError> {
+    check_start(robot, start)?;
+    let (mut ik, link_from_tcp) = tcp_solver(robot, settings)?;
+    let held = held_points(grasp_view, grasp);
+    let attached = attached_box(&held, &grasp.grasp.world_from_hand, &link_from_tcp);
+    let spheres = robot_spheres(robot, start, filter.robot_padding)?;
+    // The held object's box where the hand is now.
+    let boxes: Vec<(Isometry3<f64>, Vector3<f64>)> = match &attached {
+        Some(obj) => {
+            let world_from_link = robot
+                .frame_pose(&obj.link, start)
+                .map_err(|e| component(Stage::Planning, e))?;
+            obj.shapes
+                .iter()
+                .filter_map(|(link_from_shape, shape)| match shape {
+                    ShapeSpec::Box { half_extents } => {
+                        Some((world_from_link * link_from_shape, *half_extents))
+                    }
+                    _ => None,
+                })
+                .collect()
+        }
+        None => Vec::new(),
+    };
+    let ignore = |p: &Point3<f64>| {
+        inside_any(&spheres, p)
+            || boxes
+                .iter()
+                .any(|(pose, half)| inside_box(pose, half, filter.held_padding, p))
+    };
+    let object_mask = same_camera(view, grasp_view).then_some(&grasp.object_mask);
+    let (world, _) = world_filtered(view, others, grasp, object_mask, settings, false, &ignore)?;
+    let mut after = Checker::new(world, robot.clone());
+    after.allow("panda_link0", "table");
+    if let Some(obj) = &attached {
+        after
+            .attach(obj)
+            .map_err(|e| component(Stage::Planning, e))?;
+    }
+    let mut contact = after.clone();
+    contact.allow("grasped", "scene");
+    let checker_for = |j: usize| if j == 0 { &after } else { &contact };
+
+    let t_ik = Instant::now();
+    let sequences = std::iter::once(&motion.steps).chain(&motion.alternatives);
+    let mut first_error = None;
+    let mut chosen = None;
+    for (i, steps) in sequences.enumerate() {
+        let mut s = start.to_vec();
+        let mut found = Vec::with_capacity(steps.len());
+        for (j, step) in steps.iter().enumerate() {
+            let name = format!("P{}", j + 1);
+            match solve_pose(
+                &mut ik,
+                settings,
+                checker_for(j),
+                &name,
+                &step.world_from_hand,
+                &s,
+            ) {
+                Ok(q) => {
+                    s.clone_from(&q);
+                    found.push((name, q, step.gripper));
+                }
+                Err(e) => {
+                    first_error.get_or_insert(e);
+                    break;
+                }
+            }
+        }
+        if found.len() == steps.len() {
+            chosen = Some((i, steps.clone(), found));
+            break;
+        }
+    }
+    let (turn, steps, configurations) = match chosen {
+        Some((i, steps, found)) => (i.checked_sub(1), steps, found),
+        None => match first_error {
+            Some(e) => return Err(e),
+            None => (None, Vec::new(), Vec::new()),
+        },
+    };
+    let ik_seconds = t_ik.elapsed().as_secs_f64();
+    let checkers: Vec<&Checker> = (0..configurations.len()).map(checker_for).collect();
+    let holding = vec![true; configurations.len()];
+    finish(
+        robot,
+        &link_from_tcp,
+        start.to_vec(),
+        configurations,
+        &checkers,
+        &holding,
+        steps,
+        turn,
+        ik_seconds,
+        settings,
+    )
+}
+
+/// The observation's arm configuration in the planned chain's joint order, when its joint
+/// state names every joint of the chain.
+#[must_use]
+pub fn start_configuration(obs: &Observation, robot: &RobotCollision) -> Option<Vec<f64>> {
+    let js = obs.joint_state.as_ref()?;
+    robot
+        .chain()
+        .joint_names()
+        .iter()
+        .map(|n| {
+            js.name
+                .iter()
+                .position(|m| m == n)
+                .and_then(|i| js.position.get(i).copied())
+        })
+        .collect()
+}
+
+/// The run as `plan.json`: [`Run::plan`] with the poses as executed (an alternative when the
+/// solved ones were out of reach), the joint trajectory with the hand positions, and the IK
+/// and planning timings.
+#[must_use]
+pub fn plan_document(
+    run: &Run,
+    execution: Option<&Execution>,
+    world_frame: &str,
+    images_dir: &str,
+) -> Plan {
+    let Some(exec) = execution else {
+        return run.plan(world_frame, images_dir);
+    };
+    let mut executed = run.clone();
+    executed.motion.steps.clone_from(&exec.steps);
+    let mut plan = executed.plan(world_frame, images_dir);
+    plan.trajectory = Some(JointTrajectory {
+        joint_names: exec.joint_names.clone(),
+        points: exec
+            .trajectory
+            .times
+            .iter()
+            .enumerate()
+            .map(|(i, &t)| TrajectoryPoint {
+                time_s: t,
+                positions: exec.trajectory.positions[i].clone(),
+                velocities: exec.trajectory.velocities[i].clone(),
+                hand_position: exec.hand_path.get(i).map(|p| [p.x, p.y, p.z]),
+            })
+            .collect(),
+    });
+    plan.timings.push(Timing {
+        stage: "ik".into(),
+        seconds: exec.ik_seconds,
+    });
+    plan.timings.push(Timing {
+        stage: "planning".into(),
+        seconds: exec.plan_seconds,
+    });
+    plan
+}
+
+/// Writes the Foxglove MCAP of a plan: every camera of the observation and the plan's scene.
+///
+/// # Errors
+/// [`PipelineError::Component`] (stage output) naming the file.
+pub fn write_foxglove(path: &Path, obs: &Observation, plan: &Plan) -> Result<(), PipelineError> {
+    let out = |e: copa_capture::CaptureError| component(Stage::Output, e);
+    let mut w = FoxgloveWriter::create(
+        path,
+        FoxgloveWriteOptions {
+            world_frame: obs.world_frame.clone(),
+            ..FoxgloveWriteOptions::default()
+        },
+    )
+    .map_err(out)?;
+    for cam in &obs.cameras {
+        w.write_camera(&cam.frame.name, obs.stamp_ns, &cam.frame)
+            .map_err(out)?;
+    }
+    w.write_plan(obs.stamp_ns, plan).map_err(out)?;
+    w.finish().map_err(out)
+}
+
+/// What [`run_capture`] produced.
+#[derive(Debug, Clone)]
+pub struct CaptureRun {
+    /// The pipeline's result (its trace holds the trajectory image too).
+    pub run: Run,
+    /// The execution plan (`None` with `plan_motion` off).
+    pub execution: Option<Execution>,
+    /// The `plan.json` document.
+    pub plan: Plan,
+}
+
+/// The views of an observation, its first camera first.
+///
+/// # Errors
+/// [`PipelineError::Input`] (stage observe) for an observation without cameras or a camera
+/// whose images do not fit together.
+pub fn views_of(obs: &Observation) -> Result<Vec<View>, PipelineError> {
+    if obs.cameras.is_empty() {
+        return Err(PipelineError::Input {
+            stage: Stage::Observe,
+            message: "the capture holds no camera with colour and depth".into(),
+        });
+    }
+    obs.cameras
+        .iter()
+        .map(|c| View::from_frame(&c.frame))
+        .collect()
+}
+
+/// The whole of `copa run` on an observation: grasping on its first camera, motion planning on
+/// `after_grasp`'s first camera (or on the same view with the grasp applied), the execution plan
+/// from the observation's joint state (or [`ExecutionSettings::start`]) when `plan_motion`, the
+/// trajectory drawn over the view, and with `out` the files of `copa run`: `images/`,
+/// `plan.json` and `plan.mcap` (a failed run leaves the images drawn so far).
+///
+/// # Errors
+/// A boxed [`Failure`] naming the stage; its trace holds what was drawn and asked until then.
+#[allow(clippy::too_many_arguments)]
+pub fn run_capture<V: Vlm>(
+    vlm: &Blocking<V>,
+    instruction: &str,
+    obs: &Observation,
+    after_grasp: Option<&Observation>,
+    settings: &PipelineSettings,
+    execution: &ExecutionSettings,
+    plan_motion_too: bool,
+    out: Option<&Path>,
+) -> Result<CaptureRun, Box<Failure>> {
+    let fail = |error: PipelineError| {
+        Box::new(Failure {
+            error,
+            trace: crate::Trace::default(),
+        })
+    };
+    let views = views_of(obs).map_err(fail)?;
+    let after = match after_grasp {
+        Some(o) => Some(views_of(o).map_err(fail)?),
+        None => None,
+    };
+    let view = &views[0];
+    let motion_views: &[View] = after.as_deref().unwrap_or(&views);
+    let images = out.map(|o| o.join("images"));
+    let mut r = match crate::run(vlm, instruction, view, &motion_views[0], settings) {
+        Ok(r) => r,
+        Err(f) => {
+            if let Some(dir) = &images {
+                // Leave what the stages drew, so the failure can be looked at.
+                let _ = f.trace.write_images(dir);
+            }
+            return Err(f);
+        }
+    };
+    let poses: Vec<Isometry3<f64>> = r.poses().iter().map(|(_, p, _)| *p).collect();
+    let mut exec = None;
+    if plan_motion_too {
+        let robot = RobotCollision::panda().map_err(|e| fail(component(Stage::Planning, e)))?;
+        let start = start_configuration(obs, &robot);
+        let planned = plan_execution(
+            &motion_views[0],
+            &motion_views[1..],
+            &r,
+            &robot,
+            start.as_deref(),
+            execution,
+        );
+        let e = match planned {
+            Ok(e) => e,
+            Err(error) => {
+                if let Some(dir) = &images {
+                    let _ = r.trace.write_images(dir);
+                }
+                return Err(Box::new(Failure {
+                    error,
+                    trace: r.trace,
+                }));
+            }
+        };
+        r.trace.image(
+            Stage::Planning,
+            "trajectory.png",
+            crate::draw::path(
+                &crate::draw::poses(&view.rgb, &poses, view),
+                &e.hand_path,
+                view,
+                [255, 60, 60],
+            ),
+        );
+        exec = Some(e);
+    } else {
+        r.trace.image(
+            Stage::Solve,
+            "poses.png",
+            crate::draw::poses(&view.rgb, &poses, view),
+        );
+    }
+    let plan = plan_document(&r, exec.as_ref(), &obs.world_frame, "images");
+    if let (Some(dir), Some(images)) = (out, &images) {
+        let keep = |error: PipelineError, r: &Run| {
+            Box::new(Failure {
+                error,
+                trace: r.trace.clone(),
+            })
+        };
+        r.trace.write_images(images).map_err(|e| keep(e, &r))?;
+        plan.write(&dir.join("plan.json"))
+            .map_err(|e| keep(component(Stage::Output, e), &r))?;
+        write_foxglove(&dir.join("plan.mcap"), obs, &plan).map_err(|e| keep(e, &r))?;
+    }
+    Ok(CaptureRun {
+        run: r,
+        execution: exec,
+        plan,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use copa_plan::World;
+
+    /// Points on the surface of the arm's fine spheres at `q`: what a camera sees of the arm.
+    fn arm_surface(robot: &RobotCollision, q: &[f64]) -> Vec<Point3<f64>> {
+        let mut out = Vec::new();
+        for (link, pose) in robot.link_poses(q).expect("link poses") {
+            let Some(s) = robot.link_spheres(&link) else {
+                continue;
+            };
+            for sp in &s.spheres {
+                for k in 0..6 {
+                    let mut d = Vector3::zeros();
+                    d[k / 2] = if k % 2 == 0 { 1.0 } else { -1.0 };
+                    out.push(pose * (sp.center + d * sp.radius));
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_self_filter_removes_the_arm_and_keeps_the_rest() {
+        let robot = RobotCollision::panda().expect("shipped Panda");
+        let q = ExecutionSettings::default().start;
+        let arm = arm_surface(&robot, &q);
+        assert!(arm.len() > 100);
+        // A post beside the arm that must stay.
+        let post: Vec<Point3<f64>> = (0..20)
+            .map(|k| Point3::new(0.6, 0.4, 0.02 * f64::from(k)))
+            .collect();
+        let mut cloud = arm.clone();
+        cloud.extend(&post);
+
+        // Unfiltered, the arm's own points put the arm in collision with itself.
+        let mut world = World::new();
+        world.add_point_cloud("scene", &cloud, 0.01).expect("cloud");
+        assert!(!Checker::new(world, robot.clone()).is_valid(&q));
+
+        let spheres =
+            robot_spheres(&robot, &q, SelfFilter::default().robot_padding).expect("spheres");
+        let kept: Vec<Point3<f64>> = cloud
+            .iter()
+            .copied()
+            .filter(|p| !inside_any(&spheres, p))
+            .collect();
+        assert_eq!(kept.len(), post.len(), "only the post remains");
+        let mut world = World::new();
+        world.add_point_cloud("scene", &kept, 0.01).expect("cloud");
+        assert!(Checker::new(world, robot.clone()).is_valid(&q));
+    }
+
+    #[test]
+    fn points_in_the_padded_box_are_the_held_objects() {
+        let pose = Isometry3::translation(0.5, 0.0, 0.3);
+        let half = Vector3::new(0.05, 0.02, 0.01);
+        assert!(inside_box(&pose, &half, 0.0, &Point3::new(0.54, 0.01, 0.3)));
+        assert!(!inside_box(&pose, &half, 0.0, &Point3::new(0.56, 0.0, 0.3)));
+        assert!(inside_box(&pose, &half, 0.02, &Point3::new(0.56, 0.0, 0.3)));
+        assert!(!inside_box(
+            &pose,
+            &half,
+            0.02,
+            &Point3::new(0.5, 0.0, 0.35)
+        ));
+    }
+
+    /// The shipped tabletop view, the oracle's grasp and motion on it, and the lift configuration.
+    fn hammer() -> (View, GraspOutcome, MotionOutcome, Vec<f64>) {
+        use crate::oracle::{HAMMER_CONSTRAINTS, OracleTask, oracle};
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../fixtures/captures/tabletop");
+        let capture = copa_capture::folder::CaptureFolder::open(&dir).expect("shipped capture");
+        let name = capture.frames()[0].clone();
+        let view = View::from_frame(&capture.load(&name).expect("frame")).expect("view");
+        let parts = copa_perception::import::read_mask_folder(&dir.join("masks")).expect("masks");
+        let settings = PipelineSettings::seeded(7);
+        let task = OracleTask {
+            grasp_part: "hammer_handle".into(),
+            task_parts: vec!["hammer_head".into(), "nail".into()],
+            constraints: HAMMER_CONSTRAINTS.into(),
+        };
+        let vlm = Blocking::new(oracle(&view, &settings.grasp, parts, task).expect("oracle"))
+            .expect("runtime");
+        let mut trace = crate::Trace::default();
+        let grasp =
+            crate::task_oriented_grasp(&vlm, "hammer the nail", &view, &settings.grasp, &mut trace)
+                .expect("grasp");
+        let motion = crate::task_aware_motion(
+            &vlm,
+            "hammer the nail",
+            &view,
+            &grasp,
+            true,
+            &settings.motion,
+            &mut trace,
+        )
+        .expect("motion");
+        let robot = RobotCollision::panda().expect("Panda");
+        let reach = plan_grasp(
+            &view,
+            &[],
+            &grasp,
+            &robot,
+            None,
+            &ExecutionSettings::default(),
+            &SelfFilter::default(),
+        )
+        .expect("the grasp is planned");
+        let names: Vec<&str> = reach.configurations.iter().map(|c| c.0.as_str()).collect();
+        assert_eq!(names, ["pre-grasp", "grasp", "lift"]);
+        let lift = reach.configurations[2].1.clone();
+        (view, grasp, motion, lift)
+    }
+
+    #[test]
+    fn the_motion_plans_with_the_arm_and_the_held_object_in_view() {
+        let (view, grasp, motion, lift) = hammer();
+        let robot = RobotCollision::panda().expect("Panda");
+        let settings = ExecutionSettings::default();
+        // O1: the same camera, now seeing the arm at the lift configuration and the object in
+        // its hand (points on the arm's spheres and in the held object's box, drawn over the
+        // pixels they project to, nearest first).
+        let mut seen = arm_surface(&robot, &lift);
+        let (_, link_from_tcp) = tcp_solver(&robot, &settings).expect("tcp");
+        let held = held_points(&view, &grasp);
+        let hand_then = grasp.grasp.world_from_hand;
+        let hand_now = robot.frame_pose("panda_hand", &lift).expect("hand pose") * link_from_tcp;
+        seen.extend(held.iter().map(|p| hand_now * (hand_then.inverse() * p)));
+        let (w, h) = (view.cloud.width(), view.cloud.height());
+        let mut points = view.cloud.points().to_vec();
+        let camera_from_world = view.world_from_camera.inverse();
+        let mut drawn = 0;
+        for p in &seen {
+            let c = camera_from_world * p;
+            let Some(px) = view.camera.project(&c) else {
+                continue;
+            };
+            let (u, v) = (px.x.round() as i64, px.y.round() as i64);
+            if u < 0 || v < 0 || u >= w as i64 || v >= h as i64 {
+                continue;
+            }
+            let i = v as usize * w + u as usize;
+            let old = camera_from_world * points[i];
+            if !copa_geom::cloud::is_finite(&points[i]) || c.z < old.z {
+                points[i] = *p;
+                drawn += 1;
+            }
+        }
+        assert!(drawn > 200, "only {drawn} pixels show the arm");
+        let o1 = View {
+            cloud: copa_geom::cloud::OrganizedCloud::from_points(w, h, points).expect("cloud"),
+            ..view.clone()
+        };
+
+        // Without the self filter the arm stands in its own points.
+        let (world, _) =
+            world_filtered(&o1, &[], &grasp, None, &settings, false, &|_| false).expect("world");
+        assert!(!Checker::new(world, robot.clone()).is_valid(&lift));
+
+        let exec = plan_motion(
+            &o1,
+            &[],
+            &view,
+            &grasp,
+            &motion,
+            &robot,
+            &lift,
+            &settings,
+            &SelfFilter::default(),
+        )
+        .expect("the motion is planned from the lift with the arm in view");
+        let names: Vec<&str> = exec.configurations.iter().map(|c| c.0.as_str()).collect();
+        assert_eq!(names, ["P1", "P2"]);
+        assert_eq!(exec.trajectory.positions.first(), Some(&lift));
+        assert!(exec.motions.iter().all(|m| m.holding));
+        let steps = match exec.alternative {
+            None => &motion.steps,
+            Some(i) => &motion.alternatives[i],
+        };
+        let end = exec.hand_path.last().expect("hand path");
+        let target = steps[1].world_from_hand.translation.vector;
+        assert!((end.coords - target).norm() < 1e-3, "{end:?} vs {target:?}");
+    }
+
+    #[test]
+    fn a_bad_start_is_bad_input() {
+        let robot = RobotCollision::panda().expect("Panda");
+        let e = check_start(&robot, &[0.0; 3]).expect_err("three joints");
+        assert_eq!(e.stage(), Stage::Planning);
+        assert!(!e.is_infeasible() && !e.is_provider());
+        assert!(check_start(&robot, &[f64::NAN; 7]).is_err());
+    }
+}
