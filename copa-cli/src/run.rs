@@ -7,15 +7,10 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
-use copa::{
-    Execution, ExecutionSettings, PipelineError, PipelineSettings, PoseSource, Run, View,
-    plan_execution,
-};
-use copa_capture::mcap_out::{FoxgloveWriteOptions, FoxgloveWriter};
+use copa::closed_loop::run_capture;
+use copa::{ExecutionSettings, PipelineError, PipelineSettings, PoseSource};
 use copa_capture::observation::FrameSelect;
-use copa_capture::plan::{JointTrajectory, Plan, TrajectoryPoint};
 use copa_capture::{Observation, ObservationOptions};
-use copa_plan::RobotCollision;
 use copa_vlm::{Blocking, HttpSettings, Recorder};
 use serde::Serialize;
 
@@ -87,8 +82,8 @@ fn classify(e: &PipelineError) -> fn(anyhow::Error) -> anyhow::Error {
     }
 }
 
-/// The capture's observation and a view per camera (the first camera's first).
-fn observe(path: &Path, args: &RunArgs) -> Result<(Observation, Vec<View>)> {
+/// The capture's observation (at least one camera with colour and depth).
+fn observe(path: &Path, args: &RunArgs) -> Result<Observation> {
     let options = ObservationOptions {
         frame: FrameSelect::Index(args.frame),
         world_frame: args.world_frame.clone(),
@@ -102,78 +97,7 @@ fn observe(path: &Path, args: &RunArgs) -> Result<(Observation, Vec<View>)> {
             path.display()
         )));
     }
-    let views = obs
-        .cameras
-        .iter()
-        .map(|c| View::from_frame(&c.frame).map_err(|e| bad(anyhow::Error::new(e))))
-        .collect::<Result<Vec<_>>>()?;
-    Ok((obs, with_others(views)))
-}
-
-/// The first view with the rest as its other cameras (their points join the part models).
-fn with_others(mut views: Vec<View>) -> Vec<View> {
-    if views.len() > 1 {
-        let rest = views[1..].to_vec();
-        views[0] = views[0].clone().with_others(rest);
-    }
-    views
-}
-
-/// The capture's arm configuration, in the planned chain's joint order, when it has all joints.
-fn start_configuration(obs: &Observation, robot: &RobotCollision) -> Option<Vec<f64>> {
-    let js = obs.joint_state.as_ref()?;
-    robot
-        .chain()
-        .joint_names()
-        .iter()
-        .map(|n| {
-            js.name
-                .iter()
-                .position(|m| m == n)
-                .and_then(|i| js.position.get(i).copied())
-        })
-        .collect()
-}
-
-/// The views of a capture taken after the grasp, with the robot's own pixels left out, and the
-/// hand (TCP) pose and arm configuration then, when that capture has the arm's joint state.
-#[allow(clippy::type_complexity)]
-fn after_grasp_views(
-    obs: &Observation,
-    views: Vec<View>,
-    robot: &RobotCollision,
-) -> Result<(Vec<View>, Option<(nalgebra::Isometry3<f64>, Vec<f64>)>)> {
-    let Some(q) = start_configuration(obs, robot) else {
-        return Ok((views, None));
-    };
-    let tcp = copa_robot::Chain::new(robot.robot(), robot.chain().base(), "panda_hand_tcp")
-        .and_then(|c| c.fk_isometry(&q))
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let arm = copa_perception::arm::ArmModel::new(robot.robot().clone(), robot.spheres())
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let js = obs.joint_state.as_ref();
-    let active = match js {
-        Some(js) => {
-            arm.joint_values(&js.name, &js.position)
-                .map_err(|e| bad(anyhow::Error::new(e)))?
-                .values
-        }
-        None => q.clone(),
-    };
-    let views = views
-        .into_iter()
-        .map(|mut v| {
-            // The other cameras are joined again below, each with its own pixels left out.
-            v.others.clear();
-            let mask = arm
-                .mask(&active, &v.camera, &v.world_from_camera, None, 0.0)
-                .map_err(|e| bad(anyhow::Error::new(e)))?
-                // A few pixels more for the rim the spheres' projection misses.
-                .dilate(5);
-            v.ignoring(mask).map_err(|e| bad(anyhow::Error::new(e)))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    Ok((with_others(views), Some((tcp, q))))
+    Ok(obs)
 }
 
 #[derive(Debug, Serialize)]
@@ -202,35 +126,18 @@ pub fn run(args: &RunArgs) -> Result<()> {
             eprintln!("{msg}");
         }
     };
-    let (obs, views) = observe(&args.capture, args)?;
-    let view = &views[0];
-    let robot = RobotCollision::panda().map_err(|e| anyhow::anyhow!("{e}"))?;
-    let (after, after_state) = match &args.after_grasp {
-        Some(p) => {
-            let (obs1, views1) = observe(p, args)?;
-            let (views1, state) = after_grasp_views(&obs1, views1, &robot)?;
-            match &state {
-                Some(_) => say(&format!(
-                    "after the grasp: {} (the arm's pixels left out at the capture's joint state)",
-                    p.display()
-                )),
-                None => say(&format!(
-                    "after the grasp: {} has no joint state: the hand is taken to be at the grasp and the arm's pixels stay in",
-                    p.display()
-                )),
-            }
-            (Some(views1), state)
-        }
-        None => (None, None),
+    let obs = observe(&args.capture, args)?;
+    let after = match &args.after_grasp {
+        Some(p) => Some(observe(p, args)?),
+        None => None,
     };
-    let motion_views: &[View] = after.as_deref().unwrap_or(&views);
-    let motion_view = &motion_views[0];
+    let first = &obs.cameras[0].frame;
     say(&format!(
         "capture: {} camera(s), view '{}' {}x{}",
         obs.cameras.len(),
-        view.name,
-        view.rgb.width(),
-        view.rgb.height()
+        first.name,
+        first.camera.width,
+        first.camera.height
     ));
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -264,143 +171,64 @@ pub fn run(args: &RunArgs) -> Result<()> {
         Ablation::NoFoundationModel => (true, PoseSource::Rules),
     };
     let settings = PipelineSettings::seeded(args.seed).with_ablation(coarse_to_fine, source);
-    let images = args.out.join("images");
-    let hand_after = after_state.as_ref().map(|(hand, _)| copa::After::Observed {
-        world_from_hand: *hand,
-    });
-    let result = copa::run_after(
+    let exec_settings = ExecutionSettings {
+        planner: copa_plan::PlannerSettings {
+            seed: args.seed,
+            ..copa_plan::PlannerSettings::default()
+        },
+        ..ExecutionSettings::default()
+    };
+    let done = run_capture(
         &vlm,
         &args.instruction,
-        view,
-        motion_view,
-        hand_after.as_ref(),
+        &obs,
+        after.as_ref(),
         &settings,
-    );
-    let r = match result {
-        Ok(r) => r,
-        Err(f) => {
-            // Leave what the stages drew, so the failure can be looked at.
-            let _ = f.trace.write_images(&images);
-            let class = classify(&f.error);
-            return Err(class(anyhow::anyhow!(
-                "{} (images so far in {})",
-                f.error,
-                images.display()
-            )));
-        }
-    };
+        &exec_settings,
+        !args.no_motion,
+        Some(&args.out),
+    )
+    .map_err(|f| {
+        let class = classify(&f.error);
+        class(anyhow::anyhow!(
+            "{} (images so far in {})",
+            f.error,
+            args.out.join("images").display()
+        ))
+    })?;
+    let r = &done.run;
+    match (&args.after_grasp, done.after_grasp_state) {
+        (Some(p), Some(true)) => say(&format!(
+            "after the grasp: {} (the arm's pixels left out at the capture's joint state)",
+            p.display()
+        )),
+        (Some(p), _) => say(&format!(
+            "after the grasp: {} has no joint state: the hand is taken to be at the grasp and the arm's pixels stay in",
+            p.display()
+        )),
+        _ => {}
+    }
     say(&format!(
         "grasp: {} ({} of {} candidates on the part)",
         r.grasp.part_name,
         r.grasp.kept,
         r.grasp.candidates.len()
     ));
-
-    let mut trace_images = r.trace.clone();
-    let mut execution: Option<Execution> = None;
-    if !args.no_motion {
-        let start = match &after_state {
-            Some((_, q)) => Some(q.clone()),
-            None => start_configuration(&obs, &robot),
-        };
-        let exec_settings = ExecutionSettings {
-            planner: copa_plan::PlannerSettings {
-                seed: args.seed,
-                ..copa_plan::PlannerSettings::default()
-            },
-            ..ExecutionSettings::default()
-        };
-        let exec = plan_execution(
-            motion_view,
-            &motion_views[1..],
-            &r,
-            &robot,
-            start.as_deref(),
-            &exec_settings,
-        )
-        .map_err(|e| {
-            let class = classify(&e);
-            class(anyhow::Error::new(e))
-        })?;
+    let execution = done.execution.as_ref();
+    if let Some(exec) = execution {
         say(&format!(
             "motion: {} poses reached, {} trajectory points over {:.2} s",
             exec.configurations.len(),
             exec.trajectory.times.len(),
             exec.trajectory.times.last().copied().unwrap_or(0.0)
         ));
-        trace_images.image(
-            copa::Stage::Planning,
-            "trajectory.png",
-            copa::draw::path(
-                &copa::draw::poses(
-                    &view.rgb,
-                    &r.poses().iter().map(|(_, p, _)| *p).collect::<Vec<_>>(),
-                    view,
-                ),
-                &exec.hand_path,
-                view,
-                [255, 60, 60],
-            ),
-        );
         if let Some(i) = exec.alternative {
             say(&format!(
                 "the poses as solved are out of reach: using alternative {} (the same constraints, turned about the vertical)",
                 i + 1
             ));
         }
-        execution = Some(exec);
-    } else {
-        trace_images.image(
-            copa::Stage::Solve,
-            "poses.png",
-            copa::draw::poses(
-                &view.rgb,
-                &r.poses().iter().map(|(_, p, _)| *p).collect::<Vec<_>>(),
-                view,
-            ),
-        );
     }
-    trace_images
-        .write_images(&images)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-
-    let mut with_images = Run {
-        trace: trace_images,
-        ..r.clone()
-    };
-    if let Some(exec) = &execution {
-        // The poses as executed (an alternative when the solved ones were out of reach).
-        with_images.motion.steps.clone_from(&exec.steps);
-    }
-    let mut plan = with_images.plan(&obs.world_frame, "images");
-    if let Some(exec) = &execution {
-        plan.trajectory = Some(JointTrajectory {
-            joint_names: exec.joint_names.clone(),
-            points: exec
-                .trajectory
-                .times
-                .iter()
-                .enumerate()
-                .map(|(i, &t)| TrajectoryPoint {
-                    time_s: t,
-                    positions: exec.trajectory.positions[i].clone(),
-                    velocities: exec.trajectory.velocities[i].clone(),
-                    hand_position: exec.hand_path.get(i).map(|p| [p.x, p.y, p.z]),
-                })
-                .collect(),
-        });
-        plan.timings.push(copa_capture::plan::Timing {
-            stage: "ik".into(),
-            seconds: exec.ik_seconds,
-        });
-        plan.timings.push(copa_capture::plan::Timing {
-            stage: "planning".into(),
-            seconds: exec.plan_seconds,
-        });
-    }
-    let plan_path = args.out.join("plan.json");
-    plan.write(&plan_path).map_err(|e| anyhow::anyhow!("{e}"))?;
-    write_mcap(&args.out.join("plan.mcap"), &obs, &plan)?;
 
     let total = started.elapsed().as_secs_f64();
     let vlm_s = r.trace.vlm_time().as_secs_f64();
@@ -423,12 +251,10 @@ pub fn run(args: &RunArgs) -> Result<()> {
             .unwrap_or_default(),
         solve_loss: r.motion.solve.as_ref().map(|s| s.loss),
         poses: r.poses().into_iter().map(|(n, _, _)| n).collect(),
-        ik_ms: execution.as_ref().map(|e| e.ik_seconds * 1e3),
-        plan_ms: execution.as_ref().map(|e| e.plan_seconds * 1e3),
-        trajectory_s: execution
-            .as_ref()
-            .and_then(|e| e.trajectory.times.last().copied()),
-        trajectory_points: execution.as_ref().map(|e| e.trajectory.times.len()),
+        ik_ms: execution.map(|e| e.ik_seconds * 1e3),
+        plan_ms: execution.map(|e| e.plan_seconds * 1e3),
+        trajectory_s: execution.and_then(|e| e.trajectory.times.last().copied()),
+        trajectory_points: execution.map(|e| e.trajectory.times.len()),
         pipeline_ms_without_vlm: (total - vlm_s).max(0.0) * 1e3,
         vlm_s,
         out: args.out.display().to_string(),
@@ -476,23 +302,4 @@ pub fn run(args: &RunArgs) -> Result<()> {
         summary.out
     )?;
     Ok(())
-}
-
-/// The Foxglove MCAP: every camera of the capture and the plan's scene.
-fn write_mcap(path: &Path, obs: &Observation, plan: &Plan) -> Result<()> {
-    let mut w = FoxgloveWriter::create(
-        path,
-        FoxgloveWriteOptions {
-            world_frame: obs.world_frame.clone(),
-            ..FoxgloveWriteOptions::default()
-        },
-    )
-    .map_err(|e| anyhow::anyhow!("{e}"))?;
-    for cam in &obs.cameras {
-        w.write_camera(&cam.frame.name, obs.stamp_ns, &cam.frame)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-    }
-    w.write_plan(obs.stamp_ns, plan)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    w.finish().map_err(|e| anyhow::anyhow!("{e}"))
 }

@@ -544,18 +544,8 @@ pub fn write_foxglove(path: &Path, obs: &Observation, plan: &Plan) -> Result<(),
     w.finish().map_err(out)
 }
 
-/// What [`run_capture`] produced.
-#[derive(Debug, Clone)]
-pub struct CaptureRun {
-    /// The pipeline's result (its trace holds the trajectory image too).
-    pub run: Run,
-    /// The execution plan (`None` with `plan_motion` off).
-    pub execution: Option<Execution>,
-    /// The `plan.json` document.
-    pub plan: Plan,
-}
-
-/// The views of an observation, its first camera first.
+/// The views of an observation, its first camera first, holding the rest as its other cameras
+/// (their points join the part models, see [`View::fused_points`]).
 ///
 /// # Errors
 /// [`PipelineError::Input`] (stage observe) for an observation without cameras or a camera
@@ -567,17 +557,138 @@ pub fn views_of(obs: &Observation) -> Result<Vec<View>, PipelineError> {
             message: "the capture holds no camera with colour and depth".into(),
         });
     }
-    obs.cameras
+    let views = obs
+        .cameras
         .iter()
         .map(|c| View::from_frame(&c.frame))
-        .collect()
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(with_others(views))
+}
+
+/// The first view with the rest as its other cameras.
+fn with_others(mut views: Vec<View>) -> Vec<View> {
+    if views.len() > 1 {
+        let rest = views[1..].to_vec();
+        views[0] = views[0].clone().with_others(rest);
+    }
+    views
+}
+
+/// Pixels the robot's spheres cover are widened by this much for the rim their projection
+/// misses.
+const ARM_MASK_DILATION: usize = 5;
+
+/// A capture taken after the grasp: its views with the robot's own pixels left out (its fine
+/// spheres projected at the capture's joint state, see [`View::ignoring`]), and the hand (TCP)
+/// pose and arm configuration then. Without a joint state naming every arm joint, the views
+/// come back as they are and the state is `None`.
+///
+/// # Errors
+/// [`PipelineError::Input`] for an unusable capture or joint state.
+#[allow(clippy::type_complexity)]
+pub fn after_grasp_views(
+    obs: &Observation,
+    robot: &RobotCollision,
+) -> Result<(Vec<View>, Option<(Isometry3<f64>, Vec<f64>)>), PipelineError> {
+    let views = views_of(obs)?;
+    let (Some(q), Some(js)) = (start_configuration(obs, robot), obs.joint_state.as_ref()) else {
+        return Ok((views, None));
+    };
+    let bad = |e: &dyn std::fmt::Display| PipelineError::Input {
+        stage: Stage::Observe,
+        message: format!("the capture after the grasp: {e}"),
+    };
+    let tcp = copa_robot::Chain::new(robot.robot(), robot.chain().base(), "panda_hand_tcp")
+        .and_then(|c| c.fk_isometry(&q))
+        .map_err(|e| bad(&e))?;
+    let arm = copa_perception::arm::ArmModel::new(robot.robot().clone(), robot.spheres())
+        .map_err(|e| bad(&e))?;
+    let active = arm
+        .joint_values(&js.name, &js.position)
+        .map_err(|e| bad(&e))?
+        .values;
+    let views = views
+        .into_iter()
+        .map(|mut v| {
+            // The other cameras are joined again below, each with its own pixels left out.
+            v.others.clear();
+            let mask = arm
+                .mask(&active, &v.camera, &v.world_from_camera, None, 0.0)
+                .map_err(|e| bad(&e))?
+                .dilate(ARM_MASK_DILATION);
+            v.ignoring(mask)
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok((with_others(views), Some((tcp, q))))
+}
+
+/// One execution after the other, `b`'s times continuing from `a`'s end. When `b` starts where
+/// `a` ends its first sample is dropped; otherwise (the arm was observed elsewhere after the
+/// grasp) both are kept, `b`'s a millisecond after `a`'s last.
+fn one_after_the_other(mut a: Execution, b: Execution) -> Execution {
+    let t0 = a.trajectory.times.last().copied().unwrap_or(0.0);
+    let same = match (
+        a.trajectory.positions.last(),
+        b.trajectory.positions.first(),
+    ) {
+        (Some(x), Some(y)) => {
+            x.len() == y.len() && x.iter().zip(y).all(|(p, q)| (p - q).abs() < 1e-9)
+        }
+        _ => false,
+    };
+    let skip = usize::from(same);
+    // Times increase strictly: a jump to where the arm was observed comes a millisecond later.
+    let t0 = if same || a.trajectory.times.is_empty() {
+        t0
+    } else {
+        t0 + 1e-3
+    };
+    let bt = b.trajectory;
+    a.trajectory
+        .times
+        .extend(bt.times.iter().skip(skip).map(|t| t + t0));
+    a.trajectory
+        .positions
+        .extend(bt.positions.into_iter().skip(skip));
+    a.trajectory
+        .velocities
+        .extend(bt.velocities.into_iter().skip(skip));
+    a.trajectory
+        .accelerations
+        .extend(bt.accelerations.into_iter().skip(skip));
+    a.hand_path.extend(b.hand_path.into_iter().skip(skip));
+    a.configurations.extend(b.configurations);
+    a.motions.extend(b.motions);
+    a.steps = b.steps;
+    a.alternative = b.alternative;
+    a.ik_seconds += b.ik_seconds;
+    a.plan_seconds += b.plan_seconds;
+    a
+}
+
+/// What [`run_capture`] produced.
+#[derive(Debug, Clone)]
+pub struct CaptureRun {
+    /// The pipeline's result (its trace holds the trajectory image too).
+    pub run: Run,
+    /// The execution plan (`None` with `plan_motion` off).
+    pub execution: Option<Execution>,
+    /// The `plan.json` document.
+    pub plan: Plan,
+    /// With a capture after the grasp: whether it had the arm's joint state (then the robot's
+    /// pixels were left out and the hand moved on from where that state puts it; otherwise the
+    /// hand was taken to be at the grasp).
+    pub after_grasp_state: Option<bool>,
 }
 
 /// The whole of `copa run` on an observation: grasping on its first camera, motion planning on
-/// `after_grasp`'s first camera (or on the same view with the grasp applied), the execution plan
-/// from the observation's joint state (or [`ExecutionSettings::start`]) when `plan_motion`, the
-/// trajectory drawn over the view, and with `out` the files of `copa run`: `images/`,
-/// `plan.json` and `plan.mcap` (a failed run leaves the images drawn so far).
+/// `after_grasp`'s first camera (see [`after_grasp_views`]) or on the same view with the grasp
+/// applied, and when `plan_motion_too`, the execution plan: from the observation's joint state
+/// (or [`ExecutionSettings::start`]) through every pose on one view's world, or with
+/// `after_grasp`, the grasp on the first capture's world and the rest from the second capture's
+/// arm state (or the lift) on the second's. Then the trajectory drawn over the view, and with
+/// `out` the files of `copa run`: `images/`, `plan.json` and `plan.mcap` (a failed run leaves
+/// the images drawn so far).
 ///
 /// # Errors
 /// A boxed [`Failure`] naming the stage; its trace holds what was drawn and asked until then.
@@ -598,15 +709,27 @@ pub fn run_capture<V: Vlm>(
             trace: crate::Trace::default(),
         })
     };
+    let robot = RobotCollision::panda().map_err(|e| fail(component(Stage::Planning, e)))?;
     let views = views_of(obs).map_err(fail)?;
     let after = match after_grasp {
-        Some(o) => Some(views_of(o).map_err(fail)?),
+        Some(o) => Some(after_grasp_views(o, &robot).map_err(fail)?),
         None => None,
     };
+    let state = after.as_ref().and_then(|(_, s)| s.clone());
     let view = &views[0];
-    let motion_views: &[View] = after.as_deref().unwrap_or(&views);
+    let motion_views: &[View] = after.as_ref().map_or(&views, |(v, _)| v);
     let images = out.map(|o| o.join("images"));
-    let mut r = match crate::run(vlm, instruction, view, &motion_views[0], settings) {
+    let hand_after = state.as_ref().map(|(hand, _)| crate::After::Observed {
+        world_from_hand: *hand,
+    });
+    let mut r = match crate::run_after(
+        vlm,
+        instruction,
+        view,
+        &motion_views[0],
+        hand_after.as_ref(),
+        settings,
+    ) {
         Ok(r) => r,
         Err(f) => {
             if let Some(dir) = &images {
@@ -619,16 +742,49 @@ pub fn run_capture<V: Vlm>(
     let poses: Vec<Isometry3<f64>> = r.poses().iter().map(|(_, p, _)| *p).collect();
     let mut exec = None;
     if plan_motion_too {
-        let robot = RobotCollision::panda().map_err(|e| fail(component(Stage::Planning, e)))?;
         let start = start_configuration(obs, &robot);
-        let planned = plan_execution(
-            &motion_views[0],
-            &motion_views[1..],
-            &r,
-            &robot,
-            start.as_deref(),
-            execution,
-        );
+        let planned = if after.is_some() {
+            let filter = SelfFilter::default();
+            plan_grasp(
+                view,
+                &views[1..],
+                &r.grasp,
+                &robot,
+                start.as_deref(),
+                execution,
+                &filter,
+            )
+            .and_then(|reach| {
+                let from = match &state {
+                    Some((_, q)) => q.clone(),
+                    None => reach
+                        .configurations
+                        .last()
+                        .map_or_else(|| reach.start.clone(), |c| c.1.clone()),
+                };
+                let rest = plan_motion(
+                    &motion_views[0],
+                    &motion_views[1..],
+                    view,
+                    &r.grasp,
+                    &r.motion,
+                    &robot,
+                    &from,
+                    execution,
+                    &filter,
+                )?;
+                Ok(one_after_the_other(reach, rest))
+            })
+        } else {
+            plan_execution(
+                &motion_views[0],
+                &motion_views[1..],
+                &r,
+                &robot,
+                start.as_deref(),
+                execution,
+            )
+        };
         let e = match planned {
             Ok(e) => e,
             Err(error) => {
@@ -676,6 +832,7 @@ pub fn run_capture<V: Vlm>(
         run: r,
         execution: exec,
         plan,
+        after_grasp_state: after.as_ref().map(|(_, s)| s.is_some()),
     })
 }
 
@@ -873,5 +1030,111 @@ mod tests {
         assert_eq!(e.stage(), Stage::Planning);
         assert!(!e.is_infeasible() && !e.is_provider());
         assert!(check_start(&robot, &[f64::NAN; 7]).is_err());
+    }
+
+    /// The shipped tabletop capture as an observation (no joint state).
+    fn tabletop_observation() -> Observation {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../fixtures/captures/tabletop");
+        copa_capture::open(&dir, &copa_capture::ObservationOptions::default()).expect("capture")
+    }
+
+    #[test]
+    fn a_second_capture_plans_the_grasp_on_the_first_and_the_rest_from_the_observed_arm() {
+        use crate::oracle::{HAMMER_CONSTRAINTS, OracleTask, oracle};
+        let obs = tabletop_observation();
+        let settings = PipelineSettings::seeded(7);
+        let view = &views_of(&obs).expect("views")[0];
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../fixtures/captures/tabletop");
+        let parts = copa_perception::import::read_mask_folder(&dir.join("masks")).expect("masks");
+        let task = OracleTask {
+            grasp_part: "hammer_handle".into(),
+            task_parts: vec!["hammer_head".into(), "nail".into()],
+            constraints: HAMMER_CONSTRAINTS.into(),
+        };
+        let vlm = Blocking::new(oracle(view, &settings.grasp, parts, task).expect("oracle"))
+            .expect("runtime");
+        let exec = ExecutionSettings::default();
+        let once = run_capture(
+            &vlm,
+            "hammer the nail",
+            &obs,
+            None,
+            &settings,
+            &exec,
+            true,
+            None,
+        )
+        .unwrap_or_else(|f| panic!("one capture: {f}"));
+        assert_eq!(once.after_grasp_state, None);
+
+        // The second capture without a joint state: the hand is taken to be at the grasp, the
+        // grasp is planned on the first capture and the rest from the lift.
+        let twice = run_capture(
+            &vlm,
+            "hammer the nail",
+            &obs,
+            Some(&obs),
+            &settings,
+            &exec,
+            true,
+            None,
+        )
+        .unwrap_or_else(|f| panic!("two captures: {f}"));
+        assert_eq!(twice.after_grasp_state, Some(false));
+        let e = twice.execution.as_ref().expect("planned");
+        let names: Vec<&str> = e.configurations.iter().map(|c| c.0.as_str()).collect();
+        assert_eq!(names, ["pre-grasp", "grasp", "lift", "P1", "P2"]);
+        assert!(e.trajectory.times.windows(2).all(|w| w[1] > w[0]));
+        assert_eq!(e.trajectory.positions.len(), e.hand_path.len());
+
+        // With the arm's joint state in the second capture (at the lift), its pixels are left
+        // out and the motion starts from it.
+        let robot = RobotCollision::panda().expect("Panda");
+        let lift = e.configurations[2].1.clone();
+        let mut after = obs.clone();
+        let mut name: Vec<String> = robot.chain().joint_names().to_vec();
+        let mut position = lift.clone();
+        name.extend([
+            "panda_finger_joint1".to_owned(),
+            "panda_finger_joint2".to_owned(),
+        ]);
+        position.extend([0.01, 0.01]);
+        after.joint_state = Some(copa_capture::messages::JointStateMsg {
+            stamp_ns: 0,
+            name,
+            position,
+            velocity: Vec::new(),
+            effort: Vec::new(),
+        });
+        let (views, state) = after_grasp_views(&after, &robot).expect("views after the grasp");
+        let (hand, q) = state.expect("the joint state names every arm joint");
+        assert_eq!(q, lift);
+        assert!((hand.translation.vector - twice.run.grasp.lift.translation.vector).norm() < 1e-3);
+        assert!(
+            views[0].robot.as_ref().is_some_and(|m| m.count() > 0),
+            "the arm is in view"
+        );
+        let observed = run_capture(
+            &vlm,
+            "hammer the nail",
+            &obs,
+            Some(&after),
+            &settings,
+            &exec,
+            true,
+            None,
+        )
+        .unwrap_or_else(|f| panic!("two captures with the arm's state: {f}"));
+        assert_eq!(observed.after_grasp_state, Some(true));
+        let e2 = observed.execution.as_ref().expect("planned");
+        let lift_index = e2
+            .configurations
+            .iter()
+            .position(|c| c.0 == "lift")
+            .expect("lift");
+        let p1 = &e2.configurations[lift_index + 1];
+        assert_eq!(p1.0, "P1");
     }
 }
