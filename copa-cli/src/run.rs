@@ -82,6 +82,42 @@ fn classify(e: &PipelineError) -> fn(anyhow::Error) -> anyhow::Error {
     }
 }
 
+/// Says on stderr which question the model is working on and how long it took: with a real
+/// model each answer takes seconds, the rest of the pipeline milliseconds.
+#[derive(Debug)]
+struct Progress<V> {
+    inner: V,
+    show: bool,
+    asked: std::sync::atomic::AtomicUsize,
+}
+
+impl<V: copa_vlm::Vlm> copa_vlm::Vlm for Progress<V> {
+    fn describe(&self) -> String {
+        self.inner.describe()
+    }
+
+    fn complete<'a>(&'a self, request: &'a copa_vlm::Request) -> copa_vlm::VlmFuture<'a> {
+        Box::pin(async move {
+            let k = self
+                .asked
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+                + 1;
+            let t = Instant::now();
+            if self.show {
+                eprint!("model: question {k} ({}) ... ", request.label);
+            }
+            let reply = self.inner.complete(request).await;
+            if self.show {
+                match &reply {
+                    Ok(_) => eprintln!("answered in {:.2} s", t.elapsed().as_secs_f64()),
+                    Err(_) => eprintln!("failed after {:.2} s", t.elapsed().as_secs_f64()),
+                }
+            }
+            reply
+        })
+    }
+}
+
 /// The capture's observation (at least one camera with colour and depth).
 fn observe(path: &Path, args: &RunArgs) -> Result<Observation> {
     let options = ObservationOptions {
@@ -162,7 +198,13 @@ pub fn run(args: &RunArgs) -> Result<()> {
         }
     })?;
     let recorder = Recorder::new(inner, &transcript).map_err(bad)?;
-    let vlm = Blocking::new(recorder).map_err(bad)?;
+    let show = args.verbose || std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let vlm = Blocking::new(Progress {
+        inner: recorder,
+        show,
+        asked: std::sync::atomic::AtomicUsize::new(0),
+    })
+    .map_err(bad)?;
 
     let (coarse_to_fine, source) = match args.ablation {
         Ablation::None => (true, PoseSource::Constraints),

@@ -139,3 +139,23 @@ fn a_replay_without_the_question_fails_naming_the_stage() {
     // What the stage drew is kept for a look.
     assert!(out.join("images/grasp_objects.png").is_file());
 }
+
+#[test]
+fn verbose_runs_say_each_question_to_the_model_and_the_stages() {
+    let out = out_dir("run-verbose");
+    let o = copa(&[&EXAMPLE[..], &["--out", out.to_str().expect("utf-8"), "-v"]].concat());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    for want in [
+        "model: question 1 (grasp_object) ... answered in",
+        "model: question 6 (constraints) ... answered in",
+        "grasp: object 2",
+        "motion: 5 poses reached",
+    ] {
+        assert!(stderr.contains(want), "'{want}' missing from:\n{stderr}");
+    }
+    // Without -v and without a terminal, stderr stays quiet.
+    let quiet = copa(&[&EXAMPLE[..], &["--out", out.to_str().expect("utf-8")]].concat());
+    assert!(quiet.status.success());
+    assert!(!String::from_utf8_lossy(&quiet.stderr).contains("model: question"));
+}
