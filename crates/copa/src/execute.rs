@@ -190,8 +190,12 @@ pub(crate) fn world_filtered(
         ]
     };
     let mut held_cells = std::collections::HashSet::new();
-    for p in &held {
-        let [x, y, z] = cell(p);
+    let base: std::collections::HashSet<[i64; 3]> = if others.is_empty() {
+        std::collections::HashSet::new()
+    } else {
+        held.iter().map(cell).collect()
+    };
+    for [x, y, z] in base {
         for dx in -1..=1 {
             for dy in -1..=1 {
                 for dz in -1..=1 {
