@@ -31,7 +31,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use crate::error::{PipelineError, Stage};
 use crate::execute::{
     Execution, ExecutionSettings, Motion, attached_box, component, describe_status, join,
-    plan_execution, solve_pose, world_filtered,
+    plan_execution, reach_steps, solve_pose, world_filtered,
 };
 use crate::grasping::GraspOutcome;
 use crate::motion::MotionOutcome;
@@ -407,44 +407,7 @@ pub fn plan_motion(
     let checker_for = |j: usize| if j == 0 { &after } else { &contact };
 
     let t_ik = Instant::now();
-    let sequences = std::iter::once(&motion.steps).chain(&motion.alternatives);
-    let mut first_error = None;
-    let mut chosen = None;
-    for (i, steps) in sequences.enumerate() {
-        let mut s = start.to_vec();
-        let mut found = Vec::with_capacity(steps.len());
-        for (j, step) in steps.iter().enumerate() {
-            let name = format!("P{}", j + 1);
-            match solve_pose(
-                &mut ik,
-                settings,
-                checker_for(j),
-                &name,
-                &step.world_from_hand,
-                &s,
-            ) {
-                Ok(q) => {
-                    s.clone_from(&q);
-                    found.push((name, q, step.gripper));
-                }
-                Err(e) => {
-                    first_error.get_or_insert(e);
-                    break;
-                }
-            }
-        }
-        if found.len() == steps.len() {
-            chosen = Some((i, steps.clone(), found));
-            break;
-        }
-    }
-    let (turn, steps, configurations) = match chosen {
-        Some((i, steps, found)) => (i.checked_sub(1), steps, found),
-        None => match first_error {
-            Some(e) => return Err(e),
-            None => (None, Vec::new(), Vec::new()),
-        },
-    };
+    let (turn, steps, configurations) = reach_steps(&mut ik, settings, motion, start, checker_for)?;
     let ik_seconds = t_ik.elapsed().as_secs_f64();
     let checkers: Vec<&Checker> = (0..configurations.len()).map(checker_for).collect();
     let holding = vec![true; configurations.len()];

@@ -351,47 +351,10 @@ pub fn plan_execution(
         seed.clone_from(&q);
         configurations.push((name.clone(), q, *gripper));
     }
-    let sequences = std::iter::once(&run.motion.steps).chain(&run.motion.alternatives);
-    let mut first_error = None;
-    let mut chosen = None;
-    for (i, steps) in sequences.enumerate() {
-        let mut s = seed.clone();
-        let mut found = Vec::with_capacity(steps.len());
-        for (j, step) in steps.iter().enumerate() {
-            let name = format!("P{}", j + 1);
-            match solve_pose(
-                &mut ik,
-                settings,
-                checker_for(p1_index + j),
-                &name,
-                &step.world_from_hand,
-                &s,
-            ) {
-                Ok(q) => {
-                    s.clone_from(&q);
-                    found.push((name, q, step.gripper));
-                }
-                Err(e) => {
-                    first_error.get_or_insert(e);
-                    break;
-                }
-            }
-        }
-        if found.len() == steps.len() {
-            chosen = Some((i, steps.clone(), found));
-            break;
-        }
-    }
-    let (turn, steps) = match chosen {
-        Some((i, steps, found)) => {
-            configurations.extend(found);
-            (i.checked_sub(1), steps)
-        }
-        None => match first_error {
-            Some(e) => return Err(e),
-            None => (None, Vec::new()),
-        },
-    };
+    let (turn, steps, found) = reach_steps(&mut ik, settings, &run.motion, &seed, |j| {
+        checker_for(p1_index + j)
+    })?;
+    configurations.extend(found);
     let ik_seconds = t_ik.elapsed().as_secs_f64();
 
     let t_plan = Instant::now();
@@ -444,6 +407,60 @@ pub fn plan_execution(
         ik_seconds,
         plan_seconds,
     })
+}
+
+/// A configuration per pose of `steps`, each the IK solution nearest the one before (from
+/// `seed`), collision-free for `checker_for(step index)`.
+type Reached = Vec<(String, Vec<f64>, Gripper)>;
+
+/// P1..PN of `motion` as solved, or else the first of its alternatives (the same constraints
+/// met turned about the vertical) whose every pose is reachable from `seed`: which alternative
+/// (`None`: as solved), its steps and a configuration per step. An empty motion reaches nothing.
+///
+/// # Errors
+/// The first sequence's IK error when no sequence is reachable.
+pub(crate) fn reach_steps<'c>(
+    ik: &mut IkSolver,
+    settings: &ExecutionSettings,
+    motion: &crate::MotionOutcome,
+    seed: &[f64],
+    checker_for: impl Fn(usize) -> &'c Checker,
+) -> Result<(Option<usize>, Vec<PoseStep>, Reached), PipelineError> {
+    let mut first_error = None;
+    for (i, steps) in std::iter::once(&motion.steps)
+        .chain(&motion.alternatives)
+        .enumerate()
+    {
+        let mut s = seed.to_vec();
+        let mut found = Vec::with_capacity(steps.len());
+        for (j, step) in steps.iter().enumerate() {
+            let name = format!("P{}", j + 1);
+            match solve_pose(
+                ik,
+                settings,
+                checker_for(j),
+                &name,
+                &step.world_from_hand,
+                &s,
+            ) {
+                Ok(q) => {
+                    s.clone_from(&q);
+                    found.push((name, q, step.gripper));
+                }
+                Err(e) => {
+                    first_error.get_or_insert(e);
+                    break;
+                }
+            }
+        }
+        if found.len() == steps.len() {
+            return Ok((i.checked_sub(1), steps.clone(), found));
+        }
+    }
+    match first_error {
+        Some(e) => Err(e),
+        None => Ok((None, Vec::new(), Vec::new())),
+    }
 }
 
 /// IK for one pose: the first solution from `seed` when it is free, else the free one nearest
