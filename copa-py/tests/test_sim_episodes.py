@@ -1,0 +1,80 @@
+"""Closed-loop episodes: copa's pipeline through the Python API, executed in MuJoCo, one per task,
+and the eval command's table and JSON."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+os.environ.setdefault("COPA_ROBOT_DIR", str(ROOT / "fixtures" / "robots" / "panda"))
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+pytest.importorskip("mujoco")
+
+import copa  # noqa: E402
+from copa.sim import TASKS, run_episode  # noqa: E402
+
+NEEDED = ("grasp", "plan_grasp", "motion", "plan_motion", "PipelineSettings", "Vlm", "OracleTask", "CameraFrame")
+MISSING = [n for n in NEEDED if not hasattr(copa, n)]
+
+#: Stages an episode may end in besides success (the pipeline's stages and the harness's own).
+STAGES = {
+    "observe", "grasp-object", "grasp-part", "grasp-proposal", "task-parts", "modelling", "constraints",
+    "solve", "ik", "planning", "execution", "success-test", "grasp", "vlm",
+}
+
+
+def _skip_without_pipeline(name: str) -> None:
+    if MISSING:
+        print(f"SKIP {name}: copa lacks {', '.join(MISSING)}")
+        pytest.skip(f"copa lacks {', '.join(MISSING)}")
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_closed_loop_episode_runs_to_an_outcome(task, tmp_path):
+    _skip_without_pipeline(f"test_closed_loop_episode_runs_to_an_outcome[{task}]")
+    o = run_episode(task, 0, "copa", out=tmp_path, strip=True)
+    print(f"{task}: success={o.success} stage={o.stage} {o.message[:200]}")
+    # An outcome is recorded: success, or a named pipeline or harness stage (never a harness bug).
+    assert o.success or o.stage in STAGES, f"{task}: {o.stage}: {o.message}"
+    assert o.timings["load"] > 0 and o.timings["observe"] > 0
+    assert (tmp_path / f"{task}-0-copa.png").is_file()
+
+
+@pytest.mark.parametrize(("task", "seed", "view"), [("scissors", 0, "after"), ("eraser", 4, "after"), ("eraser", 0, "grasp")])
+def test_episodes_that_succeed(task, seed, view):
+    _skip_without_pipeline(f"test_episodes_that_succeed[{task}-{seed}-{view}]")
+    # The book lifted off the scissors and set down aside; the eraser dropped into the open drawer:
+    # checked on the physics state after executing both trajectories (seeded, so repeatable).
+    o = run_episode(task, seed, "copa", motion_view=view)
+    assert o.success, f"{task}: {o.stage}: {o.message}"
+    assert o.stage is None and o.timings["execute_motion"] > 0
+
+
+def test_eval_prints_table_and_json(tmp_path, capsys):
+    from copa.sim.eval import main
+
+    assert main(["--tasks", "drawer", "--trials", "1", "--ablation", "copa", "rule_based", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    summary = json.loads(out[-1])
+    assert summary["bench"] == "sim" and summary["tasks"] == 1 and summary["trials"] == 1
+    assert set(summary["success"]) == {"copa", "rule_based"}
+    assert any(line.startswith("| drawer |") for line in out)
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert [(e["task"], e["method"]) for e in results["episodes"]] == [("drawer", "copa"), ("drawer", "rule_based")]
+    for e in results["episodes"]:
+        assert e["success"] or e["stage"]
+    assert (tmp_path / "table.md").read_text().startswith("| task | CoPa | w/o foundation model |")
+
+
+def test_eval_rejects_bad_arguments():
+    from copa.sim.eval import main
+
+    with pytest.raises(SystemExit):
+        main(["--tasks", "juggle"])
+    with pytest.raises(SystemExit):
+        main(["--trials", "0"])
