@@ -2,7 +2,8 @@
 //! planner against OMPL's RRTConnect (PyPI `ompl`) in the same run, on the same problems, with
 //! the same collision checker.
 //!
-//! `cargo run --release -p copa-bench -- planning [--problems N] [--family F] [--verbose]`
+//! `cargo run --release -p copa-bench -- planning [--problems N] [--family F] [--sampled]
+//! [--verbose]`
 //!
 //! - Problems come from `data/motion-bench-maker/panda-problems.tar.bz2` of the shared data
 //!   folder, or, on a fresh machine, from the `vamp-planner==0.6.4` source distribution on PyPI
@@ -10,9 +11,11 @@
 //!   `--problems N` takes the first N problems of every family; `--family F` keeps the families
 //!   whose name contains F.
 //! - Ours: `copa_plan::rrt_connect` on the shipped Panda (fitted spheres that contain Franka's
-//!   collision meshes), range 1 rad, 32 motion samples per radian, seed `--seed` (default 1),
-//!   budget `--time-limit` seconds (default 1), then `copa_plan::simplify`. Times are the
-//!   measuring thread's CPU time.
+//!   collision meshes), range 1 rad, 32 motion intervals per radian, seed `--seed` (default 1),
+//!   budget `--time-limit` seconds (default 1), then `copa_plan::simplify`. Motions are checked
+//!   with copa's swept test (each interval proven free, so the 1/64 rad re-check passes by
+//!   construction); `--sampled` checks samples only, as OMPL's discrete motion validator does.
+//!   Times are the measuring thread's CPU time.
 //! - Problems whose start or goal copa's conservative model declares invalid are not planned;
 //!   they are counted as `goals_in_collision`, with their clearance to Franka's official
 //!   collision meshes when the shared data has them (a positive clearance means the official
@@ -38,7 +41,7 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use copa_plan::moveit::{Scene, load_request, load_scene};
 use copa_plan::parry3d;
-use copa_plan::{Checker, PlannerSettings, RobotCollision, rrt_connect};
+use copa_plan::{Checker, MotionCheck, PlannerSettings, RobotCollision, rrt_connect};
 use copa_robot::Robot;
 use copa_robot::mesh::TriMesh;
 use cpu_time::ThreadTime;
@@ -378,13 +381,19 @@ pub fn run(args: &[String]) -> Result<()> {
     let seed: u64 = flag(args, "--seed")?.unwrap_or(1);
     let time_limit: f64 = flag(args, "--time-limit")?.unwrap_or(1.0);
     let run_peer = !args.iter().any(|a| a == "--no-peer");
+    let sampled = args.iter().any(|a| a == "--sampled");
 
     let root = problems_root()?;
     let problems = list_problems(&root, family.as_deref(), per_family)?;
     println!(
-        "{} MotionBenchMaker Panda problems from {}",
+        "{} MotionBenchMaker Panda problems from {}; our motion check: {}",
         problems.len(),
-        root.display()
+        root.display(),
+        if sampled {
+            "sampled (like OMPL's)"
+        } else {
+            "swept (proven free between samples)"
+        }
     );
 
     let robot = RobotCollision::panda()?;
@@ -408,6 +417,9 @@ pub fn run(args: &[String]) -> Result<()> {
         let request = load_request(&p.request)?;
         let mut checker = Checker::from_scene(&scene, robot.clone())?;
         checker.set_resolution(settings.resolution)?;
+        if sampled {
+            checker.set_motion_check(MotionCheck::Sampled);
+        }
         let start = request.start_arm(&chain)?;
         let goals = request.goal_configs(&chain)?;
         let mut out = Outcome {

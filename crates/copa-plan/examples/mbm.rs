@@ -2,7 +2,7 @@
 //! `cargo run --release -p copa-plan --example mbm -- DIR [FAMILY]` where DIR holds
 //! `<family>_panda/sceneNNNN.yaml` and `requestNNNN.yaml`.
 
-use std::time::Instant;
+use cpu_time::ThreadTime as Instant;
 
 use copa_plan::{Checker, PlannerSettings, RobotCollision, load_request, load_scene, simplify};
 
@@ -24,6 +24,12 @@ fn main() {
     let mut settings = PlannerSettings::default();
     if let Some(r) = std::env::var("MBM_RANGE").ok().and_then(|r| r.parse().ok()) {
         settings.range = r;
+    }
+    if let Some(t) = std::env::var("MBM_TIME").ok().and_then(|r| r.parse().ok()) {
+        settings.max_time = std::time::Duration::from_secs_f64(t);
+    }
+    if let Some(r) = std::env::var("MBM_RES").ok().and_then(|r| r.parse().ok()) {
+        settings.resolution = r;
     }
     if std::env::var_os("MBM_HALTON").is_some() {
         settings.sampler = copa_plan::Sampler::Halton;
@@ -54,7 +60,10 @@ fn main() {
                     .with_joint_value_unclamped("panda_finger_joint1", f)
                     .expect("finger");
             }
-            let checker = Checker::from_scene(&scene, robot.clone()).expect("checker");
+            let mut checker = Checker::from_scene(&scene, robot.clone()).expect("checker");
+            if std::env::var_os("MBM_SAMPLED").is_some() {
+                checker.set_motion_check(copa_plan::MotionCheck::Sampled);
+            }
             let start = req.start_arm(robot.chain()).expect("start");
             let goals = req.goal_configs(robot.chain()).expect("goals");
             let t0 = Instant::now();

@@ -21,6 +21,19 @@ pub const DEFAULT_RESOLUTION: f64 = 32.0;
 /// Resolution of the final validation of every returned path (samples per radian).
 pub const VALIDATION_RESOLUTION: f64 = 64.0;
 
+/// How [`Checker::motion_valid`] tests a straight motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum MotionCheck {
+    /// Proven free along the whole motion: each interval's middle is tested with spheres grown
+    /// by the farthest they move within the interval (see [`Checker::motion_valid`]).
+    #[default]
+    Swept,
+    /// Samples only ([`Checker::motion_valid_sampled`]): contacts between samples go unseen.
+    Sampled,
+}
+
 /// Which kind of contact a [`Contact`] is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -157,6 +170,8 @@ struct AttachedRt {
     touch: Vec<bool>,
     /// World objects it may touch (sorted indices).
     skip: Vec<u32>,
+    /// Sweep bound of the object per chain variable (see [`crate::robot::SweepModel`]).
+    sweep: Vec<f64>,
 }
 
 /// Reusable buffers for [`Checker::is_valid_with`] (one per thread; the plain
@@ -165,7 +180,56 @@ struct AttachedRt {
 pub struct CheckScratch {
     chain: Vec<IsometryMatrix3<f64>>,
     poses: Vec<Pose32>,
+    pads: Pads,
+    q: Vec<f64>,
+    /// Intervals `[t0, t1]` of a motion still to be proven free, with the parts to test.
+    pending: Vec<(f64, f64, Parts)>,
 }
+
+/// How far (metres) each part may move over a whole motion, halved: sphere radii are grown by
+/// these times the width of the interval (a fraction of the motion) a sample stands for.
+#[derive(Debug, Default, Clone)]
+struct Pads {
+    /// Per geometry link, in the world frame.
+    link: Vec<f32>,
+    /// Per self pair: the second link relative to the first.
+    pair: Vec<f32>,
+    /// Per attached object, in the world frame.
+    attached: Vec<f32>,
+    /// The largest of them all.
+    max: f32,
+    /// Per moving path joint ([`Checker::axes`]), its motion over the whole motion.
+    joint: Vec<f32>,
+    /// Per geometry link and moving path joint, half the sweep of the link relative to that
+    /// joint's child link over the whole motion (`axes.len()` values a link).
+    tail: Vec<f32>,
+    /// Per geometry link and moving path joint, the joint's share of the link's loose padding
+    /// (the same layout).
+    share: Vec<f32>,
+}
+
+/// A set of parts to test: bit `i` of `links` for geometry link `i`, bit `k` of `pairs` for
+/// self pair `k`; parts beyond the 64th are always tested.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Parts {
+    links: u64,
+    pairs: u64,
+}
+
+impl Parts {
+    #[inline(always)]
+    fn link(self, i: usize) -> bool {
+        i >= 64 || (self.links >> i) & 1 == 1
+    }
+    #[inline(always)]
+    fn pair(self, k: usize) -> bool {
+        k >= 64 || (self.pairs >> k) & 1 == 1
+    }
+}
+
+/// Intervals of a motion are split until the largest padding is below this (metres); a motion
+/// not proven free by then is refused.
+const MIN_PAD: f32 = 2e-5;
 
 thread_local! {
     static SCRATCH: RefCell<CheckScratch> = RefCell::new(CheckScratch::default());
@@ -195,6 +259,26 @@ pub struct Checker {
     is_static: Vec<bool>,
     /// A contact of a static link with the world, found once.
     static_hit: Option<(usize, u32)>,
+    /// Per self pair, the sweep bound of the second link relative to the first, per chain
+    /// variable (flattened, `dof` values a pair).
+    pair_sweep: Vec<f64>,
+    /// Whether every sweep bound is finite, so motions can be proven free between samples.
+    sweep_ok: bool,
+    motion_check: MotionCheck,
+    /// The moving joints of the chain's path, for the configuration-dependent growth.
+    axes: Vec<JointAxis>,
+}
+
+/// A moving joint of the chain's path as the growth bound needs it.
+#[derive(Debug, Clone, Copy)]
+struct JointAxis {
+    /// Position on the path (chain link `path + 1` is its child).
+    path: usize,
+    /// Unit axis in the child link's frame.
+    axis: [f32; 3],
+    var: usize,
+    mult: f32,
+    revolute: bool,
 }
 
 #[inline(always)]
@@ -223,6 +307,10 @@ impl Checker {
             link_skip: Vec::new(),
             is_static: Vec::new(),
             static_hit: None,
+            pair_sweep: Vec::new(),
+            sweep_ok: false,
+            motion_check: MotionCheck::Swept,
+            axes: Vec::new(),
         };
         me.refresh();
         me
@@ -290,6 +378,25 @@ impl Checker {
     #[must_use]
     pub fn resolution(&self) -> f64 {
         self.resolution
+    }
+
+    /// Chooses how motions are tested ([`MotionCheck::Swept`] unless set).
+    pub fn set_motion_check(&mut self, check: MotionCheck) {
+        self.motion_check = check;
+    }
+
+    /// How motions are tested. [`MotionCheck::Swept`] falls back to sampling for a robot whose
+    /// motion bounds are unknown (see [`Checker::motion_is_proven`]).
+    #[must_use]
+    pub fn motion_check(&self) -> MotionCheck {
+        self.motion_check
+    }
+
+    /// Whether [`Checker::motion_valid`] proves motions free between its samples (the swept
+    /// test is chosen and the robot's motion bounds are known).
+    #[must_use]
+    pub fn motion_is_proven(&self) -> bool {
+        self.sweep_ok && self.motion_check == MotionCheck::Swept
     }
 
     /// The world.
@@ -365,7 +472,9 @@ impl Checker {
             .iter()
             .map(|l| l.name == object.link || object.touch_links.contains(&l.name))
             .collect();
+        let sweep = self.robot.sweep_of(chain_link, &bound);
         Ok(AttachedRt {
+            sweep,
             id: object.id.clone(),
             chain_link,
             shapes,
@@ -429,6 +538,47 @@ impl Checker {
         }
         pairs.sort_unstable();
         self.self_pairs = pairs;
+        let dof = self.robot.dof();
+        self.pair_sweep.clear();
+        for &(i, j) in &self.self_pairs {
+            let (a, b) = (&links[i as usize], &links[j as usize]);
+            let (up, down) = if a.chain_link <= b.chain_link {
+                (a, b)
+            } else {
+                (b, a)
+            };
+            let rel = self.robot.relative_sweep(down, up.chain_link);
+            self.pair_sweep
+                .extend((0..dof).map(|v| rel.get(v).copied().unwrap_or(f64::INFINITY)));
+        }
+        self.axes = self.robot.sweep.as_ref().map_or_else(Vec::new, |m| {
+            m.joints
+                .iter()
+                .zip(&m.axes)
+                .enumerate()
+                .filter_map(|(path, (j, a))| {
+                    j.map(|(var, mult, prismatic)| JointAxis {
+                        path,
+                        axis: [a[0] as f32, a[1] as f32, a[2] as f32],
+                        var,
+                        mult: mult as f32,
+                        revolute: !prismatic,
+                    })
+                })
+                .collect()
+        });
+        let moving = |i: usize| !self.is_static[i];
+        self.sweep_ok = self.robot.sweep.is_some()
+            && links
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| moving(*i))
+                .all(|(_, l)| l.sweep.iter().all(|c| c.is_finite()))
+            && self.pair_sweep.iter().all(|c| c.is_finite())
+            && self
+                .attached
+                .iter()
+                .all(|a| a.sweep.iter().all(|c| c.is_finite()));
         let ids = self.world.object_ids();
         self.link_skip = names
             .iter()
@@ -449,7 +599,7 @@ impl Checker {
             let p32: Vec<Pose32> = p.iter().map(pose32_from_matrix).collect();
             for (i, l) in links.iter().enumerate() {
                 if self.is_static[i]
-                    && let Some(o) = self.link_world(i, &p32[l.chain_link])
+                    && let Some(o) = self.link_world(i, &p32[l.chain_link], 0.0)
                 {
                     self.static_hit = Some((i, o));
                     break;
@@ -485,35 +635,57 @@ impl Checker {
     #[inline]
     fn with_poses<R>(&self, q: &[f64], f: impl FnOnce(&[Pose32]) -> R) -> R {
         SCRATCH.with(|cell| match cell.try_borrow_mut() {
-            Ok(mut guard) => self.poses_in(q, &mut guard, f),
+            Ok(mut guard) => {
+                let CheckScratch { chain, poses, .. } = &mut *guard;
+                self.poses_in(q, chain, poses, f)
+            }
             // Re-entered from inside a check (never in this crate): use fresh buffers.
-            Err(_) => self.poses_in(q, &mut CheckScratch::default(), f),
+            Err(_) => self.poses_in(q, &mut Vec::new(), &mut Vec::new(), f),
         })
     }
 
     #[inline]
-    fn poses_in<R>(&self, q: &[f64], s: &mut CheckScratch, f: impl FnOnce(&[Pose32]) -> R) -> R {
-        {
-            let n = self.robot.chain().link_names().len();
-            if s.chain.len() < n {
-                s.chain.resize(n, IsometryMatrix3::identity());
-            }
-            if s.poses.len() < n {
-                s.poses.resize(n, Pose32::IDENTITY);
-            }
-            // The length was checked by the caller; a failure leaves identity poses, which the
-            // limits check above makes unreachable.
-            let _ = self.robot.chain().link_poses_into(q, &mut s.chain[..n]);
-            for (p, m) in s.poses.iter_mut().zip(&s.chain[..n]) {
-                *p = pose32_from_matrix(m);
-            }
-            f(&s.poses[..n])
+    fn poses_in<R>(
+        &self,
+        q: &[f64],
+        chain: &mut Vec<IsometryMatrix3<f64>>,
+        poses: &mut Vec<Pose32>,
+        f: impl FnOnce(&[Pose32]) -> R,
+    ) -> R {
+        let n = self.robot.chain().link_names().len();
+        if chain.len() < n {
+            chain.resize(n, IsometryMatrix3::identity());
         }
+        if poses.len() < n {
+            poses.resize(n, Pose32::IDENTITY);
+        }
+        // The length was checked by the caller; a failure leaves identity poses, which the
+        // limits check makes unreachable.
+        let _ = self.robot.chain().link_poses_into(q, &mut chain[..n]);
+        for (p, m) in poses.iter_mut().zip(&chain[..n]) {
+            *p = pose32_from_matrix(m);
+        }
+        f(&poses[..n])
     }
 
-    /// The first world object link `i` touches at chain-link pose `pose`.
+    /// The first world object link `i` touches at chain-link pose `pose`, every sphere grown
+    /// by `pad` metres.
     #[inline]
-    fn link_world(&self, i: usize, pose: &Pose32) -> Option<u32> {
+    fn link_world(&self, i: usize, pose: &Pose32, pad: f32) -> Option<u32> {
+        self.link_world_tight(i, pose, pad, || pad)
+    }
+
+    /// [`Checker::link_world`] with the bound grown by `loose` and, once the bound is near a
+    /// shape, every sphere grown by `tight()` (which must not exceed `loose`).
+    #[inline]
+    fn link_world_tight(
+        &self,
+        i: usize,
+        pose: &Pose32,
+        loose: f32,
+        tight: impl FnOnce() -> f32,
+    ) -> Option<u32> {
+        let pad = loose;
         const MAX: usize = 16;
         let l = &self.robot.links[i];
         let skip = &self.link_skip[i];
@@ -523,23 +695,27 @@ impl Checker {
         let mut cands = [0u32; MAX];
         let n = self
             .world
-            .collect(place(pose, &l.bound), l.bound[3], skip_fn, &mut cands);
+            .collect(place(pose, &l.bound), l.bound[3] + pad, skip_fn, &mut cands);
         if n == 0 {
             return None;
         }
+        let pad = if n == 0 { pad } else { tight().min(pad) };
         if n > MAX {
-            return self.link_world_deep(i, pose);
+            return self.link_world_deep(i, pose, pad);
         }
         let mut sub = [0u32; MAX];
         for c in &l.clusters {
-            let m = self
-                .world
-                .filter(&cands[..n], place(pose, &c.bound), c.bound[3], &mut sub);
+            let m = self.world.filter(
+                &cands[..n],
+                place(pose, &c.bound),
+                c.bound[3] + pad,
+                &mut sub,
+            );
             if m == 0 {
                 continue;
             }
             for s in &l.fine[c.start as usize..c.end as usize] {
-                if let Some(o) = self.world.hit_among(&sub[..m], place(pose, s), s[3]) {
+                if let Some(o) = self.world.hit_among(&sub[..m], place(pose, s), s[3] + pad) {
                     return Some(o);
                 }
             }
@@ -549,20 +725,20 @@ impl Checker {
 
     /// [`Checker::link_world`] by traversals of the hierarchy at every level (for links near
     /// many shapes, such as a dense voxel cloud).
-    fn link_world_deep(&self, i: usize, pose: &Pose32) -> Option<u32> {
+    fn link_world_deep(&self, i: usize, pose: &Pose32, pad: f32) -> Option<u32> {
         let l = &self.robot.links[i];
         let skip = &self.link_skip[i];
         let skip_fn = |o: u32| !skip.is_empty() && skip.binary_search(&o).is_ok();
         for c in &l.clusters {
             if self
                 .world
-                .sphere_hit(place(pose, &c.bound), c.bound[3], skip_fn)
+                .sphere_hit(place(pose, &c.bound), c.bound[3] + pad, skip_fn)
                 .is_none()
             {
                 continue;
             }
             for s in &l.fine[c.start as usize..c.end as usize] {
-                if let Some(o) = self.world.sphere_hit(place(pose, s), s[3], skip_fn) {
+                if let Some(o) = self.world.sphere_hit(place(pose, s), s[3] + pad, skip_fn) {
                     return Some(o);
                 }
             }
@@ -570,15 +746,30 @@ impl Checker {
         None
     }
 
-    /// Whether links `i` and `j` touch.
+    /// Whether links `i` and `j` touch, the spheres of `j` grown by `pad` metres.
     #[inline]
-    fn links_touch(&self, i: usize, j: usize, poses: &[Pose32]) -> bool {
+    fn links_touch(&self, i: usize, j: usize, poses: &[Pose32], pad: f32) -> bool {
+        self.links_touch_tight(i, j, poses, pad, || pad)
+    }
+
+    /// [`Checker::links_touch`] with the bounds grown by `loose` and, once they touch, the
+    /// spheres by `tight()` (which must not exceed `loose`).
+    #[inline]
+    fn links_touch_tight(
+        &self,
+        i: usize,
+        j: usize,
+        poses: &[Pose32],
+        loose: f32,
+        tight: impl FnOnce() -> f32,
+    ) -> bool {
         let (a, b) = (&self.robot.links[i], &self.robot.links[j]);
         let (pa, pb) = (&poses[a.chain_link], &poses[b.chain_link]);
         let bb = place(pb, &b.bound);
-        if !spheres_touch(place(pa, &a.bound), a.bound[3], bb, b.bound[3]) {
+        if !spheres_touch(place(pa, &a.bound), a.bound[3], bb, b.bound[3] + loose) {
             return false;
         }
+        let pad = tight().min(loose);
         const GROUPS: usize = 32;
         const PER_GROUP: usize = 48;
         if b.clusters.len() > GROUPS
@@ -586,7 +777,7 @@ impl Checker {
                 .iter()
                 .any(|c| (c.end - c.start) as usize > PER_GROUP)
         {
-            return self.links_touch_slow(a, b, pa, pb);
+            return self.links_touch_slow(a, b, pa, pb, pad);
         }
         // b's group centres once; a group's fine centres once per overlapping group pair.
         let ab = place(pa, &a.bound);
@@ -595,7 +786,7 @@ impl Checker {
         let mut near = 0u32;
         for (k, (slot, c)) in bc.iter_mut().zip(&b.clusters).enumerate() {
             *slot = place(pb, &c.bound);
-            if spheres_touch(ab, a.bound[3], *slot, c.bound[3]) {
+            if spheres_touch(ab, a.bound[3], *slot, c.bound[3] + pad) {
                 near |= 1 << k;
             }
         }
@@ -605,19 +796,20 @@ impl Checker {
         let mut bf = [[0.0f32; 3]; PER_GROUP];
         for ca in &a.clusters {
             let cac = place(pa, &ca.bound);
-            if !spheres_touch(cac, ca.bound[3], bb, b.bound[3]) {
+            if !spheres_touch(cac, ca.bound[3], bb, b.bound[3] + pad) {
                 continue;
             }
             for (k, cb) in b.clusters.iter().enumerate() {
                 let cbc = bc[k];
-                if near & (1 << k) == 0 || !spheres_touch(cac, ca.bound[3], cbc, cb.bound[3]) {
+                if near & (1 << k) == 0 || !spheres_touch(cac, ca.bound[3], cbc, cb.bound[3] + pad)
+                {
                     continue;
                 }
                 let fine_b = &b.fine[cb.start as usize..cb.end as usize];
                 let mut placed = false;
                 for sa in &a.fine[ca.start as usize..ca.end as usize] {
                     let sac = place(pa, sa);
-                    if !spheres_touch(sac, sa[3], cbc, cb.bound[3]) {
+                    if !spheres_touch(sac, sa[3], cbc, cb.bound[3] + pad) {
                         continue;
                     }
                     if !placed {
@@ -627,7 +819,7 @@ impl Checker {
                         placed = true;
                     }
                     for (c, sb) in bf.iter().zip(fine_b) {
-                        if spheres_touch(sac, sa[3], *c, sb[3]) {
+                        if spheres_touch(sac, sa[3], *c, sb[3] + pad) {
                             return true;
                         }
                     }
@@ -644,18 +836,19 @@ impl Checker {
         b: &crate::robot::LinkGeom,
         pa: &Pose32,
         pb: &Pose32,
+        pad: f32,
     ) -> bool {
         for ca in &a.clusters {
             let cac = place(pa, &ca.bound);
             for cb in &b.clusters {
                 let cbc = place(pb, &cb.bound);
-                if !spheres_touch(cac, ca.bound[3], cbc, cb.bound[3]) {
+                if !spheres_touch(cac, ca.bound[3], cbc, cb.bound[3] + pad) {
                     continue;
                 }
                 for sa in &a.fine[ca.start as usize..ca.end as usize] {
                     let sac = place(pa, sa);
                     for sb in &b.fine[cb.start as usize..cb.end as usize] {
-                        if spheres_touch(sac, sa[3], place(pb, sb), sb[3]) {
+                        if spheres_touch(sac, sa[3], place(pb, sb), sb[3] + pad) {
                             return true;
                         }
                     }
@@ -672,27 +865,34 @@ impl Checker {
     }
 
     /// Contacts of attached object `k`: `(other name, kind)`; stops at the first when `all` is
-    /// false.
+    /// false. The object is grown by `pad` metres and link `i` by `link_pads[i]` (0 when the
+    /// slice is shorter).
     fn attached_contacts(
         &self,
         k: usize,
         poses: &[Pose32],
         all: bool,
+        pad: f32,
+        link_pads: &[f32],
     ) -> Vec<(String, ContactKind)> {
         let a = &self.attached[k];
         let mut out = Vec::new();
         let pose = &poses[a.chain_link];
         let bc = place(pose, &a.bound);
         let skip_fn = |o: u32| !a.skip.is_empty() && a.skip.binary_search(&o).is_ok();
-        if self.world.sphere_hit(bc, a.bound[3], skip_fn).is_some() {
+        if self
+            .world
+            .sphere_hit(bc, a.bound[3] + pad, skip_fn)
+            .is_some()
+        {
             let mut seen = BTreeSet::new();
             for s in 0..a.shapes.len() {
                 let sp = self.attached_pose(k, s, poses);
-                if let Some(o) = self
-                    .world
-                    .intersects_shape_at(a.shapes[s].1.as_ref(), &sp, |o| {
-                        skip_fn(o) || seen.contains(&o)
-                    })
+                if let Some(o) =
+                    self.world
+                        .intersects_shape_within(a.shapes[s].1.as_ref(), &sp, pad, |o| {
+                            skip_fn(o) || seen.contains(&o)
+                        })
                 {
                     seen.insert(o);
                     out.push((self.world.id(o).to_owned(), ContactKind::AttachedWorld));
@@ -707,17 +907,18 @@ impl Checker {
                 continue;
             }
             let lp = &poses[l.chain_link];
-            if !spheres_touch(bc, a.bound[3], place(lp, &l.bound), l.bound[3]) {
+            let grow = pad + link_pads.get(i).copied().unwrap_or(0.0);
+            if !spheres_touch(bc, a.bound[3] + grow, place(lp, &l.bound), l.bound[3]) {
                 continue;
             }
             let hit = (0..a.shapes.len()).any(|s| {
                 let sp = self.attached_pose(k, s, poses);
                 let shape = a.shapes[s].1.as_ref();
                 l.clusters.iter().any(|c| {
-                    spheres_touch(bc, a.bound[3], place(lp, &c.bound), c.bound[3])
+                    spheres_touch(bc, a.bound[3] + grow, place(lp, &c.bound), c.bound[3])
                         && l.fine[c.start as usize..c.end as usize].iter().any(|f| {
                             let fc = place(lp, f);
-                            let ball = Ball::new(f[3] + SPHERE_PAD);
+                            let ball = Ball::new(f[3] + SPHERE_PAD + grow);
                             parry3d::query::intersection_test(
                                 &PIso::translation(fc[0], fc[1], fc[2]),
                                 &ball,
@@ -754,22 +955,107 @@ impl Checker {
         if self.limits(q).is_some() || self.static_hit.is_some() {
             return false;
         }
-        self.poses_in(q, scratch, |poses| self.free(poses))
+        let CheckScratch { chain, poses, .. } = scratch;
+        self.poses_in(q, chain, poses, |poses| self.free(poses))
     }
 
+    /// The grown test of [`Checker::free`] with a third answer: `Some(true)` free even grown,
+    /// `Some(false)` in collision without growth, `None` free only without growth. A part
+    /// whose grown test hits is tested again ungrown at once, and the other parts are still
+    /// tested, so that a real collision anywhere ends the motion.
+    #[inline]
+    fn free_grown(&self, poses: &[Pose32], pads: &Pads, w: f32, on: Parts) -> Option<bool> {
+        let mut sure = true;
+        for (i, l) in self.robot.links.iter().enumerate() {
+            if self.is_static[i] || !on.link(i) {
+                continue;
+            }
+            let pose = &poses[l.chain_link];
+            let pad = if sure {
+                pads.link.get(i).map_or(0.0, |p| p * w)
+            } else {
+                0.0
+            };
+            let hit = if pad > 0.0 && pads.tail.len() == self.axes.len() * self.robot.links.len() {
+                self.link_world_tight(i, pose, pad, || self.tight_pad(i, poses, pads, w))
+            } else {
+                self.link_world(i, pose, pad)
+            };
+            if hit.is_some() {
+                if pad == 0.0 {
+                    return Some(false);
+                }
+                if self.link_world(i, pose, 0.0).is_some() {
+                    return Some(false);
+                }
+                sure = false;
+            }
+        }
+        for (k, &(i, j)) in self.self_pairs.iter().enumerate() {
+            if !on.pair(k) {
+                continue;
+            }
+            let pad = if sure {
+                pads.pair.get(k).map_or(0.0, |p| p * w)
+            } else {
+                0.0
+            };
+            let (i, j) = (i as usize, j as usize);
+            let hit = if pad > 0.0 && pads.tail.len() == self.axes.len() * self.robot.links.len() {
+                let (ci, cj) = (
+                    self.robot.links[i].chain_link,
+                    self.robot.links[j].chain_link,
+                );
+                let (up, down) = if ci <= cj { (ci, j) } else { (cj, i) };
+                self.links_touch_tight(i, j, poses, pad, || {
+                    self.tight_pad_from(down, poses, pads, w, up)
+                })
+            } else {
+                self.links_touch(i, j, poses, pad)
+            };
+            if hit {
+                if pad == 0.0 {
+                    return Some(false);
+                }
+                if self.links_touch(i, j, poses, 0.0) {
+                    return Some(false);
+                }
+                sure = false;
+            }
+        }
+        if !self.attached.is_empty() {
+            let scaled: Vec<f32> = pads.link.iter().map(|p| p * w).collect();
+            for k in 0..self.attached.len() {
+                let pad = pads.attached.get(k).map_or(0.0, |p| p * w);
+                if !self
+                    .attached_contacts(k, poses, false, pad, &scaled)
+                    .is_empty()
+                {
+                    if !self.attached_contacts(k, poses, false, 0.0, &[]).is_empty() {
+                        return Some(false);
+                    }
+                    sure = false;
+                }
+            }
+        }
+        sure.then_some(true)
+    }
+
+    /// Whether the configuration with chain-link poses `poses` is free (within the limits).
     #[inline]
     fn free(&self, poses: &[Pose32]) -> bool {
         for (i, l) in self.robot.links.iter().enumerate() {
-            if !self.is_static[i] && self.link_world(i, &poses[l.chain_link]).is_some() {
+            if !self.is_static[i] && self.link_world(i, &poses[l.chain_link], 0.0).is_some() {
                 return false;
             }
         }
         for &(i, j) in &self.self_pairs {
-            if self.links_touch(i as usize, j as usize, poses) {
+            if self.links_touch(i as usize, j as usize, poses, 0.0) {
                 return false;
             }
         }
-        (0..self.attached.len()).all(|k| self.attached_contacts(k, poses, false).is_empty())
+        (0..self.attached.len())
+            .all(|k| self.attached_contacts(k, poses, false, 0.0, &[]).is_empty())
     }
 
     /// The detailed test: the same answer as [`Checker::is_valid`], with every contact named
@@ -801,7 +1087,7 @@ impl Checker {
                 }
             }
             for &(i, j) in &self.self_pairs {
-                if self.links_touch(i as usize, j as usize, poses) {
+                if self.links_touch(i as usize, j as usize, poses, 0.0) {
                     contacts.push(Contact {
                         first: self.robot.links[i as usize].name.clone(),
                         second: self.robot.links[j as usize].name.clone(),
@@ -810,7 +1096,7 @@ impl Checker {
                 }
             }
             for k in 0..self.attached.len() {
-                for (other, kind) in self.attached_contacts(k, poses, true) {
+                for (other, kind) in self.attached_contacts(k, poses, true, 0.0, &[]) {
                     contacts.push(Contact {
                         first: self.attached[k].id.clone(),
                         second: other,
@@ -893,7 +1179,7 @@ impl Checker {
         let attached = self.with_poses(q, |poses| {
             let mut v = Vec::new();
             for k in 0..self.attached.len() {
-                for (other, kind) in self.attached_contacts(k, poses, true) {
+                for (other, kind) in self.attached_contacts(k, poses, true, 0.0, &[]) {
                     v.push(Contact {
                         first: self.attached[k].id.clone(),
                         second: other,
@@ -914,9 +1200,20 @@ impl Checker {
     }
 
     /// Whether the straight joint-space motion from `a` to `b` is valid at the checker's
-    /// resolution ([`DEFAULT_RESOLUTION`] unless set). `a` is assumed valid; `b` and
-    /// `ceil(|b - a| * resolution) - 1` interior states are tested, in bisection order (the
-    /// middle first), stopping at the first invalid state.
+    /// resolution ([`DEFAULT_RESOLUTION`] unless set): proven free along its whole length, not
+    /// only at samples.
+    ///
+    /// The motion is cut into `ceil(|b - a| * resolution)` equal intervals. Each interval is
+    /// tested once, at its middle, with every sphere grown by the farthest its centre can move
+    /// within the interval (from the joint-space step and bounds on each link's distance from
+    /// each joint axis; self pairs by their relative motion), so a free middle proves the whole
+    /// interval free. An interval whose grown test fails is refused when its middle itself is in
+    /// collision and halved otherwise, until the growth is below 20 um (then refused). `b` is
+    /// tested first and the intervals in bisection order (the middle of the motion first),
+    /// stopping at the first collision. Every configuration on an accepted motion passes
+    /// [`Checker::is_valid`], so checks at any finer resolution pass too. For robots without
+    /// such bounds (an unlimited prismatic joint) it falls back to
+    /// [`Checker::motion_valid_sampled`].
     #[must_use]
     pub fn motion_valid(&self, a: &[f64], b: &[f64]) -> bool {
         self.motion_valid_at(a, b, self.resolution)
@@ -936,6 +1233,279 @@ impl Checker {
     /// [`Checker::motion_valid_at`] with buffers passed in.
     #[must_use]
     pub fn motion_valid_with(
+        &self,
+        a: &[f64],
+        b: &[f64],
+        samples_per_radian: f64,
+        scratch: &mut CheckScratch,
+    ) -> bool {
+        if !self.motion_is_proven() {
+            return self.motion_valid_sampled_with(a, b, samples_per_radian, scratch);
+        }
+        let dof = self.dof();
+        if a.len() != dof
+            || b.len() != dof
+            || self.static_hit.is_some()
+            || self.limits(a).is_some()
+            || self.limits(b).is_some()
+        {
+            return false;
+        }
+        if samples_per_radian.is_nan() || samples_per_radian <= 0.0 {
+            return false;
+        }
+        let n = ((distance(a, b) * samples_per_radian).ceil() as usize).max(1);
+        let CheckScratch {
+            chain,
+            poses,
+            pads,
+            q,
+            pending,
+        } = scratch;
+        self.motion_pads(a, b, pads);
+        q.resize(dof, 0.0);
+        pending.clear();
+        let all = Parts {
+            links: u64::MAX,
+            pairs: u64::MAX,
+        };
+        // The end first, without growth (where a step most often fails).
+        if self.poses_in(b, chain, poses, |p| self.free_grown(p, pads, 0.0, all)) != Some(true) {
+            return false;
+        }
+        // Ranges `lo..hi` of the n intervals, breadth first (so the motion is visited in
+        // bisection order), with the parts that may touch something within them: a range's
+        // middle is tested (without growth) and its parts culled by their bounds grown by the
+        // range's sweep; a range that culls nothing is split into its intervals at once.
+        let mut ranges = std::collections::VecDeque::new();
+        ranges.push_back((0usize, n, all));
+        let nf = n as f64;
+        let lerp = |q: &mut Vec<f64>, t: f64| {
+            for d in 0..dof {
+                q[d] = a[d] + (b[d] - a[d]) * t;
+            }
+        };
+        while let Some((lo, hi, on)) = ranges.pop_front() {
+            let (t0, t1) = (lo as f64 / nf, hi as f64 / nf);
+            let w = (t1 - t0) as f32;
+            lerp(q, 0.5 * (t0 + t1));
+            if hi - lo == 1 {
+                match self.poses_in(q, chain, poses, |p| self.free_grown(p, pads, w, on)) {
+                    Some(true) => {}
+                    Some(false) => return false,
+                    None => pending.push((t0, t1, on)),
+                }
+                continue;
+            }
+            let (free, kept) = self.poses_in(q, chain, poses, |p| {
+                (self.free_grown(p, pads, 0.0, on), self.cull(p, pads, w, on))
+            });
+            if free != Some(true) {
+                return false;
+            }
+            if self.nothing_on(kept) {
+                continue;
+            }
+            if kept == on && hi - lo > 2 {
+                // Nothing culled: the intervals, in bisection order (the middle one first).
+                let len = hi - lo;
+                let bits = usize::BITS - (len - 1).leading_zeros();
+                let size = 1usize << bits;
+                for i in 0..size {
+                    let k = ((i.reverse_bits() >> (usize::BITS - bits)) + size / 2) % size;
+                    if k < len {
+                        ranges.push_back((lo + k, lo + k + 1, kept));
+                    }
+                }
+            } else {
+                let m = (lo + hi) / 2;
+                ranges.push_back((lo, m, kept));
+                ranges.push_back((m, hi, kept));
+            }
+        }
+        while let Some((t0, t1, on)) = pending.pop() {
+            if pads.max * (t1 - t0) as f32 <= MIN_PAD {
+                return false;
+            }
+            let tm = 0.5 * (t0 + t1);
+            for (u0, u1) in [(t0, tm), (tm, t1)] {
+                lerp(q, 0.5 * (u0 + u1));
+                let w = (u1 - u0) as f32;
+                match self.poses_in(q, chain, poses, |p| self.free_grown(p, pads, w, on)) {
+                    Some(true) => {}
+                    Some(false) => return false,
+                    None => pending.push((u0, u1, on)),
+                }
+            }
+        }
+        true
+    }
+
+    /// Whether `on` holds no part to test (attached objects are always tested).
+    fn nothing_on(&self, on: Parts) -> bool {
+        let nl = self.robot.links.len();
+        let np = self.self_pairs.len();
+        self.attached.is_empty()
+            && nl <= 64
+            && np <= 64
+            && (0..nl).all(|i| self.is_static[i] || !on.link(i))
+            && (0..np).all(|k| !on.pair(k))
+    }
+
+    /// The parts of `on` that may touch something within the interval of width `w` whose
+    /// middle has poses `poses` (their bounds, grown by the interval's sweep, touch something).
+    fn cull(&self, poses: &[Pose32], pads: &Pads, w: f32, on: Parts) -> Parts {
+        let tight_ok = pads.tail.len() == self.axes.len() * self.robot.links.len();
+        let mut out = on;
+        for (i, l) in self.robot.links.iter().enumerate().take(64) {
+            if !on.link(i) {
+                continue;
+            }
+            let mut pad = pads.link.get(i).copied().unwrap_or(f32::INFINITY) * w;
+            if tight_ok {
+                pad = pad.min(self.tight_pad(i, poses, pads, w));
+            }
+            let skip = &self.link_skip[i];
+            let near = self
+                .world
+                .sphere_hit(
+                    place(&poses[l.chain_link], &l.bound),
+                    l.bound[3] + pad,
+                    |o| !skip.is_empty() && skip.binary_search(&o).is_ok(),
+                )
+                .is_some();
+            if !near {
+                out.links &= !(1u64 << i);
+            }
+        }
+        for (k, &(i, j)) in self.self_pairs.iter().enumerate().take(64) {
+            if !on.pair(k) {
+                continue;
+            }
+            let (a, b) = (&self.robot.links[i as usize], &self.robot.links[j as usize]);
+            let pad = pads.pair.get(k).copied().unwrap_or(f32::INFINITY) * w;
+            if !spheres_touch(
+                place(&poses[a.chain_link], &a.bound),
+                a.bound[3],
+                place(&poses[b.chain_link], &b.bound),
+                b.bound[3] + pad,
+            ) {
+                out.pairs &= !(1u64 << k);
+            }
+        }
+        out
+    }
+
+    /// The paddings of the motion `a` to `b` (per unit of interval width).
+    fn motion_pads(&self, a: &[f64], b: &[f64], pads: &mut Pads) {
+        let dq: Vec<f64> = a.iter().zip(b).map(|(x, y)| (y - x).abs()).collect();
+        // Half the motion (a middle stands for half an interval on either side), rounded up
+        // when it becomes f32.
+        let half = |coef: &[f64]| -> f32 {
+            let m: f64 = coef.iter().zip(&dq).map(|(c, d)| c * d).sum::<f64>() * 0.5;
+            (m as f32) * (1.0 + 1e-6) + 1e-9
+        };
+        pads.link.clear();
+        pads.link
+            .extend(self.robot.links.iter().map(|l| half(&l.sweep)));
+        let dof = self.dof();
+        pads.pair.clear();
+        pads.pair
+            .extend(self.pair_sweep.chunks_exact(dof.max(1)).map(half));
+        pads.attached.clear();
+        pads.attached
+            .extend(self.attached.iter().map(|x| half(&x.sweep)));
+        let na = self.axes.len();
+        pads.joint.clear();
+        pads.joint
+            .extend(self.axes.iter().map(|j| (dq[j.var] as f32) * j.mult));
+        pads.tail.clear();
+        pads.share.clear();
+        for l in &self.robot.links {
+            for (k, j) in self.axes.iter().enumerate() {
+                let by = |x: &JointAxis| {
+                    l.sweep_by_joint
+                        .get(x.path)
+                        .copied()
+                        .unwrap_or(f64::INFINITY)
+                        * dq[x.var]
+                };
+                pads.share.push(by(j) as f32);
+                let tail: f64 = self.axes[k + 1..].iter().map(by).sum();
+                pads.tail.push((0.5 * tail) as f32);
+            }
+        }
+        debug_assert_eq!(pads.tail.len(), na * self.robot.links.len());
+        pads.max = pads
+            .link
+            .iter()
+            .chain(&pads.pair)
+            .chain(&pads.attached)
+            .fold(0.0f32, |m, p| m.max(*p));
+    }
+
+    /// The growth of link `i` for an interval of width `w` whose middle has chain-link poses
+    /// `poses`: per joint, the link's distance from the joint's axis here (bound centre plus
+    /// spread) plus how far it can move relative to the joint within half the interval, never
+    /// more than the loose bound's share.
+    fn tight_pad(&self, i: usize, poses: &[Pose32], pads: &Pads, w: f32) -> f32 {
+        self.tight_pad_from(i, poses, pads, w, 0)
+    }
+
+    /// [`Checker::tight_pad`] counting only the path joints from position `from` on: the growth
+    /// of link `i` relative to chain link `from`.
+    fn tight_pad_from(&self, i: usize, poses: &[Pose32], pads: &Pads, w: f32, from: usize) -> f32 {
+        let l = &self.robot.links[i];
+        let c = place(&poses[l.chain_link], &l.bound);
+        let na = self.axes.len();
+        let (share, tail) = (&pads.share[i * na..], &pads.tail[i * na..]);
+        let mut sum = 0.0f32;
+        for (k, j) in self.axes.iter().enumerate() {
+            if j.path >= l.chain_link {
+                break;
+            }
+            let e = pads.joint[k];
+            if e == 0.0 || j.path < from {
+                continue;
+            }
+            let here = if j.revolute {
+                let p = &poses[j.path + 1];
+                let a = [
+                    p.r[0][0] * j.axis[0] + p.r[0][1] * j.axis[1] + p.r[0][2] * j.axis[2],
+                    p.r[1][0] * j.axis[0] + p.r[1][1] * j.axis[1] + p.r[1][2] * j.axis[2],
+                    p.r[2][0] * j.axis[0] + p.r[2][1] * j.axis[1] + p.r[2][2] * j.axis[2],
+                ];
+                let v = [c[0] - p.t[0], c[1] - p.t[1], c[2] - p.t[2]];
+                let along = v[0] * a[0] + v[1] * a[1] + v[2] * a[2];
+                let d2 = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2] - along * along).max(0.0);
+                e * (d2.sqrt() * (1.0 + 1e-5) + 1e-6 + l.spread + w * tail[k])
+            } else {
+                e
+            };
+            sum += here.min(share[k]);
+        }
+        0.5 * w * sum * (1.0 + 1e-5) + 1e-7
+    }
+
+    /// The sampled motion test (the behaviour of earlier versions): `b` and
+    /// `ceil(|b - a| * resolution) - 1` interior states, in bisection order, stopping at the
+    /// first invalid state; `a` is assumed valid. Contacts between samples go unseen.
+    #[must_use]
+    pub fn motion_valid_sampled(&self, a: &[f64], b: &[f64], samples_per_radian: f64) -> bool {
+        SCRATCH.with(|cell| match cell.try_borrow_mut() {
+            Ok(mut guard) => self.motion_valid_sampled_with(a, b, samples_per_radian, &mut guard),
+            Err(_) => self.motion_valid_sampled_with(
+                a,
+                b,
+                samples_per_radian,
+                &mut CheckScratch::default(),
+            ),
+        })
+    }
+
+    /// [`Checker::motion_valid_sampled`] with buffers passed in.
+    #[must_use]
+    pub fn motion_valid_sampled_with(
         &self,
         a: &[f64],
         b: &[f64],
@@ -987,4 +1557,143 @@ pub fn distance(a: &[f64], b: &[f64]) -> f64 {
         .map(|(x, y)| (x - y) * (x - y))
         .sum::<f64>()
         .sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Sphere centres of every geometry link at `q`, in the world frame.
+    fn centres(c: &Checker, q: &[f64]) -> Vec<Vec<nalgebra::Point3<f64>>> {
+        c.robot
+            .links
+            .iter()
+            .map(|l| {
+                c.robot
+                    .world_spheres(&l.name, q)
+                    .expect("spheres")
+                    .into_iter()
+                    .map(|(p, _)| p)
+                    .collect()
+            })
+            .collect()
+    }
+
+    fn lerp(a: &[f64], b: &[f64], t: f64) -> Vec<f64> {
+        a.iter().zip(b).map(|(x, y)| x + (y - x) * t).collect()
+    }
+
+    #[test]
+    fn growth_bounds_cover_how_far_spheres_move() {
+        let c = Checker::new(World::new(), RobotCollision::panda().expect("panda"));
+        assert!(c.motion_is_proven());
+        let chain = c.robot.chain().clone();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        let mut pads = Pads::default();
+        let mut scratch = CheckScratch::default();
+        let (mut tightest, mut tight_gain) = (0.0f64, 0.0f64);
+        for trial in 0..150 {
+            let a: Vec<f64> = chain
+                .lower()
+                .iter()
+                .zip(chain.upper())
+                .map(|(l, u)| l + rng.random::<f64>() * (u - l))
+                .collect();
+            // Steps from a milliradian to most of a radian.
+            let size = 10f64.powf(-3.0 + 2.8 * rng.random::<f64>());
+            let b: Vec<f64> = a
+                .iter()
+                .map(|x| x + size * (rng.random::<f64>() - 0.5))
+                .collect();
+            c.motion_pads(&a, &b, &mut pads);
+            let mid = lerp(&a, &b, 0.5);
+            let at_mid = centres(&c, &mid);
+            let poses_mid = c.robot.link_poses(&mid).expect("poses");
+            let mut chain_mid = Vec::new();
+            let mut p32 = Vec::new();
+            let (tight, tight_pairs): (Vec<f32>, Vec<f32>) =
+                c.poses_in(&mid, &mut chain_mid, &mut p32, |p| {
+                    let links = (0..c.robot.links.len())
+                        .map(|i| c.tight_pad(i, p, &pads, 1.0))
+                        .collect();
+                    let pairs = c
+                        .self_pairs
+                        .iter()
+                        .map(|&(i, j)| {
+                            let (i, j) = (i as usize, j as usize);
+                            let (ci, cj) =
+                                (c.robot.links[i].chain_link, c.robot.links[j].chain_link);
+                            let (up, down) = if ci <= cj { (ci, j) } else { (cj, i) };
+                            c.tight_pad_from(down, p, &pads, 1.0, up)
+                        })
+                        .collect();
+                    (links, pairs)
+                });
+            for k in 0..=16 {
+                let t = f64::from(k) / 16.0;
+                let q = lerp(&a, &b, t);
+                let here = centres(&c, &q);
+                let poses = c.robot.link_poses(&q).expect("poses");
+                for (i, l) in c.robot.links.iter().enumerate() {
+                    let moved = here[i]
+                        .iter()
+                        .zip(&at_mid[i])
+                        .map(|(x, y)| (x - y).norm())
+                        .fold(0.0, f64::max);
+                    let loose = f64::from(pads.link[i]);
+                    assert!(
+                        moved <= loose + 1e-9,
+                        "trial {trial} {}: {moved} > {loose}",
+                        l.name
+                    );
+                    if !c.is_static[i] {
+                        let t = f64::from(tight[i]);
+                        assert!(
+                            moved <= t + 1e-7,
+                            "trial {trial} {}: {moved} > tight {t}",
+                            l.name
+                        );
+                        assert!(t <= loose * (1.0 + 1e-4) + 1e-6);
+                        tightest = tightest.max(moved / t);
+                        if loose > 0.0 {
+                            tight_gain = tight_gain.max(loose / t);
+                        }
+                    }
+                }
+                // Self pairs: the second link's spheres seen from the first link's frame.
+                for (k, &(i, j)) in c.self_pairs.iter().enumerate() {
+                    let (i, j) = (i as usize, j as usize);
+                    let frame = |poses: &[(String, nalgebra::Isometry3<f64>)], n: usize| poses[n].1;
+                    let rel = |pts: &[nalgebra::Point3<f64>], f: nalgebra::Isometry3<f64>| {
+                        pts.iter().map(|p| f.inverse() * p).collect::<Vec<_>>()
+                    };
+                    for (x, y) in [(i, j), (j, i)] {
+                        let now = rel(&here[y], frame(&poses, x));
+                        let then = rel(&at_mid[y], frame(&poses_mid, x));
+                        let moved = now
+                            .iter()
+                            .zip(&then)
+                            .map(|(p, q)| (p - q).norm())
+                            .fold(0.0, f64::max);
+                        // One side's relative motion is bounded by the pair's growth.
+                        if c.robot.links[x].chain_link <= c.robot.links[y].chain_link {
+                            let pad = f64::from(pads.pair[k]);
+                            assert!(moved <= pad + 1e-9, "pair {k}: {moved} > {pad}");
+                            let t = f64::from(tight_pairs[k]);
+                            assert!(moved <= t + 1e-7, "pair {k}: {moved} > tight {t}");
+                        }
+                    }
+                }
+            }
+            // Proven motions pass a much finer sampled check.
+            if c.motion_valid_with(&a, &b, 32.0, &mut scratch) {
+                assert!(c.motion_valid_sampled_with(&a, &b, 512.0, &mut scratch));
+            }
+        }
+        // The bounds are not vacuous: the tight one is reached within a factor of 10 and
+        // improves on the loose one.
+        assert!(tightest > 0.1, "{tightest}");
+        assert!(tight_gain > 1.2, "{tight_gain}");
+    }
 }

@@ -9,8 +9,9 @@
 //! - [`Checker`]: world, robot, allowed-collision matrix and attached objects;
 //!   [`Checker::is_valid`] (fast, conservative, allocation-free, thread-safe),
 //!   [`Checker::check`] (names the links and objects in contact) and
-//!   [`Checker::motion_valid`] (straight joint motions at 32 samples per radian by default, the
-//!   middle first).
+//!   [`Checker::motion_valid`] (straight joint motions proven free along their whole length:
+//!   32 intervals per radian by default, each tested at its middle with the spheres grown by
+//!   how far they can move within it; see "Continuous motion checks" below).
 //! - [`rrt_connect`], [`simplify`], [`time_parameterize`], [`validate_path`] and [`plan`], which
 //!   does them all and never returns a trajectory that fails the final check at 64 samples per
 //!   radian.
@@ -31,6 +32,20 @@
 //! against boxes, spheres, cylinders and capsules, and parry's queries for meshes and attached
 //! objects; every sphere radius is padded by [`world::SPHERE_PAD`] (10 um) so rounding can add
 //! contacts but never hide one. All f64-to-f32 conversion lives in one private module.
+//!
+//! ## Continuous motion checks
+//! A point of a link moves, when joint `j` turns by `dq`, by at most `|dq|` times its distance
+//! from joint `j`'s axis. Those distances are bounded once per link and joint, whatever the
+//! configuration (by the lengths between consecutive joint origins, fixed in one body each, plus
+//! the distance from the last joint to the farthest sphere centre). [`Checker::motion_valid`]
+//! cuts a motion into intervals and tests each at its middle with every sphere grown by half the
+//! interval's worth of that bound (for a link near an obstacle the bound is tightened with its
+//! actual distances from the joint axes at the middle; for self pairs only the joints between
+//! the two links count). A free grown test proves the whole interval free; an interval that is
+//! free only without growth is halved until the growth is below 20 um. So a returned path
+//! passes [`validate_path`] at any resolution, and [`plan`] never has to re-plan.
+//! [`MotionCheck::Sampled`] keeps the plain sampled test (faster, but contacts between samples
+//! go unseen).
 //!
 //! ## Example
 //! ```
@@ -63,7 +78,7 @@ pub mod world;
 
 pub use checker::{
     AllowedCollisions, CheckScratch, Checker, Contact, ContactKind, DEFAULT_RESOLUTION,
-    VALIDATION_RESOLUTION, Validity, distance,
+    MotionCheck, VALIDATION_RESOLUTION, Validity, distance,
 };
 pub use error::{PlanError, Result};
 pub use moveit::{
@@ -100,10 +115,12 @@ pub struct Plan {
 ///
 /// A planning outcome other than success comes back as the report's status, with no path. A
 /// solved path is simplified, timed within the robot's velocity and acceleration limits (scaled
-/// by the settings) and re-validated at [`VALIDATION_RESOLUTION`]. When the path or the
-/// trajectory fails that check (a contact between the samples of the planning resolution), the
-/// search and simplification run once more with motions checked at twice
-/// [`VALIDATION_RESOLUTION`] (the report is then that of the second search); a failure of the
+/// by the settings) and re-validated at [`VALIDATION_RESOLUTION`]. With the checker's default
+/// swept motion test ([`Checker::motion_is_proven`]) every motion of the path is proven free
+/// along its length, so that check passes by construction. With sampled motions
+/// ([`MotionCheck::Sampled`]), a path or trajectory that fails it (a contact between the samples
+/// of the planning resolution) is planned once more with motions checked at twice
+/// [`VALIDATION_RESOLUTION`] (the report is then that of the second search). A failure of the
 /// final check is an error, never an output.
 ///
 /// # Errors
@@ -131,11 +148,12 @@ pub fn plan(
         resolution: settings.resolution.max(2.0 * VALIDATION_RESOLUTION),
         ..settings.clone()
     };
-    let attempts: &[&PlannerSettings] = if fine.resolution > settings.resolution {
-        &[settings, &fine]
-    } else {
-        &[settings]
-    };
+    let attempts: &[&PlannerSettings] =
+        if fine.resolution > settings.resolution && !checker.motion_is_proven() {
+            &[settings, &fine]
+        } else {
+            &[settings]
+        };
     let mut outcome = None;
     for (k, attempt) in attempts.iter().enumerate() {
         let report = rrt_connect(checker, start, goals, attempt)?;

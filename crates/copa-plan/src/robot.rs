@@ -41,6 +41,124 @@ pub(crate) struct LinkGeom {
     pub bound: [f32; 4],
     pub clusters: Vec<Cluster>,
     pub fine: Vec<[f32; 4]>,
+    /// Per chain variable, a bound (metres per radian, or per metre for a prismatic joint) on
+    /// how far any fine sphere centre of this link moves when that variable moves by one unit,
+    /// whatever the other joints are. Infinite when no bound is known.
+    pub sweep: Vec<f64>,
+    /// The same per joint of the chain's path (before summing joints driven by one variable).
+    pub sweep_by_joint: Vec<f64>,
+    /// The largest distance of a fine sphere centre from the bound's centre.
+    pub spread: f32,
+}
+
+/// Bounds on how far points of the chain's links move when single joints move, for continuous
+/// motion checks.
+///
+/// The velocity of a point on chain link `k` is the sum over the moving joints before it of
+/// `|qdot| * (distance of the point from the joint's axis)` for revolute joints and `|qdot|` for
+/// prismatic ones. The distance from joint `p`'s axis is at most the distance from the joint's
+/// origin, which the triangle inequality bounds by the lengths between consecutive joint origins
+/// (each constant: both ends are fixed in one body) plus the distance from the last joint's
+/// origin to the point; a prismatic joint in between adds its travel.
+#[derive(Debug, Clone)]
+pub(crate) struct SweepModel {
+    /// Chain variables driving each moving joint of the path, with `|multiplier|`, and whether
+    /// the joint is prismatic; `None` for fixed joints.
+    pub joints: Vec<Option<(usize, f64, bool)>>,
+    /// Unit axis of each path joint in its child link's frame (the chain link after it).
+    pub axes: Vec<[f64; 3]>,
+    /// Origin of each path joint (a point on its axis) in the root frame at the reference
+    /// configuration.
+    origins: Vec<Point3<f64>>,
+    /// Travel of each path joint (upper minus lower; 0 for fixed or revolute joints).
+    travel: Vec<f64>,
+    dof: usize,
+}
+
+impl SweepModel {
+    fn new(robot: &Robot, chain: &Chain, fixed: &[f64]) -> Option<Self> {
+        let base = robot.link_index(chain.base()).ok()?;
+        let tip = robot.link_index(chain.tip()).ok()?;
+        let path = robot.path(base, tip).ok()?;
+        let poses = robot.link_poses(fixed).ok()?;
+        let vars = chain.joint_indices();
+        let mut joints = Vec::new();
+        let mut origins = Vec::new();
+        let mut travel = Vec::new();
+        let mut axes = Vec::new();
+        for &j in &path {
+            let joint = &robot.joints()[j];
+            axes.push([joint.axis.x, joint.axis.y, joint.axis.z]);
+            let origin =
+                poses[joint.parent] * Point3::from(joint.parent_from_joint.translation.vector);
+            origins.push(origin);
+            let prismatic = joint.kind == copa_robot::JointKind::Prismatic;
+            if !joint.is_moving() {
+                joints.push(None);
+                travel.push(0.0);
+                continue;
+            }
+            let (target, mult) = match joint.mimic {
+                Some(m) => (m.target, m.multiplier.abs()),
+                None => (j, 1.0),
+            };
+            let var = vars.iter().position(|&v| v == target)?;
+            joints.push(Some((var, mult, prismatic)));
+            travel.push(if prismatic {
+                (joint.limits.upper - joint.limits.lower).abs() * mult
+            } else {
+                0.0
+            });
+        }
+        Some(Self {
+            joints,
+            axes,
+            origins,
+            travel,
+            dof: chain.dof(),
+        })
+    }
+
+    /// Per joint of the path, the bound (including the mimic multiplier) for points
+    /// `world_points` (at the reference configuration) of chain link `chain_link` (which comes
+    /// after the first `chain_link` path joints), each point grown by `grow` metres.
+    fn bound(&self, chain_link: usize, world_points: &[Point3<f64>], grow: f64) -> Vec<f64> {
+        let mut out = vec![0.0; self.joints.len()];
+        let n = chain_link.min(self.joints.len());
+        let moving: Vec<usize> = (0..n).filter(|&p| self.joints[p].is_some()).collect();
+        let Some(&last) = moving.last() else {
+            return out;
+        };
+        // reach[i]: distance bound from moving joint i's origin to the last one's.
+        let mut reach = vec![0.0; moving.len()];
+        for i in (0..moving.len().saturating_sub(1)).rev() {
+            let (p, q) = (moving[i], moving[i + 1]);
+            reach[i] = reach[i + 1] + (self.origins[q] - self.origins[p]).norm() + self.travel[p];
+        }
+        let far = world_points
+            .iter()
+            .map(|c| (c - self.origins[last]).norm() + self.travel[last] + grow)
+            .fold(0.0f64, f64::max);
+        for (i, &p) in moving.iter().enumerate() {
+            if let Some((_, mult, prismatic)) = self.joints[p] {
+                out[p] = mult * if prismatic { 1.0 } else { reach[i] + far };
+            }
+        }
+        out
+    }
+
+    /// Sums per-joint bounds of [`SweepModel::bound`] per chain variable, over the path joints
+    /// from position `from` on: 0 keeps all of them, `k` those that move chain link `k`'s
+    /// successors relative to it (chain link `k` comes after path joints `0..k`).
+    pub(crate) fn per_var(&self, by_joint: &[f64], from: usize) -> Vec<f64> {
+        let mut out = vec![0.0; self.dof];
+        for (j, c) in self.joints.iter().zip(by_joint).skip(from) {
+            if let Some((var, _, _)) = j {
+                out[*var] += c;
+            }
+        }
+        out
+    }
 }
 
 /// A robot arm for collision checking: the chain that is planned, the links with collision
@@ -55,6 +173,7 @@ pub struct RobotCollision {
     /// One value per active joint of the robot (the chain's entries are unused).
     fixed: Vec<f64>,
     pub(crate) links: Vec<LinkGeom>,
+    pub(crate) sweep: Option<SweepModel>,
     acceleration: Vec<f64>,
 }
 
@@ -109,6 +228,7 @@ impl RobotCollision {
             spheres,
             fixed,
             links: Vec::new(),
+            sweep: None,
             acceleration: vec![DEFAULT_ACCELERATION_LIMIT; dof],
         };
         me.rebuild()?;
@@ -319,8 +439,51 @@ impl RobotCollision {
         Ok((ancestor, poses[anc].inverse() * poses[idx]))
     }
 
+    /// Per chain variable, the sweep bound of link `down` relative to chain link `up_link`'s
+    /// frame (only the joints after that link count); infinite when unknown.
+    pub(crate) fn relative_sweep(&self, down: &LinkGeom, up_link: usize) -> Vec<f64> {
+        match &self.sweep {
+            Some(m) if down.sweep_by_joint.iter().all(|c| c.is_finite()) => {
+                m.per_var(&down.sweep_by_joint, up_link)
+            }
+            _ => vec![f64::INFINITY; self.dof()],
+        }
+    }
+
+    /// The sweep bound (per chain variable) of a sphere given in chain link `chain_link`'s frame.
+    pub(crate) fn sweep_of(&self, chain_link: usize, chain_from_sphere: &[f32; 4]) -> Vec<f64> {
+        let unknown = || vec![f64::INFINITY; self.dof()];
+        let Some(model) = &self.sweep else {
+            return unknown();
+        };
+        let Ok(poses) = self.robot.link_poses(&self.fixed) else {
+            return unknown();
+        };
+        let Some(pose) = self
+            .chain
+            .link_names()
+            .get(chain_link)
+            .and_then(|n| self.robot.link_index(n).ok())
+            .and_then(|i| poses.get(i))
+        else {
+            return unknown();
+        };
+        let c = pose
+            * Point3::new(
+                f64::from(chain_from_sphere[0]),
+                f64::from(chain_from_sphere[1]),
+                f64::from(chain_from_sphere[2]),
+            );
+        model.per_var(
+            &model.bound(chain_link, &[c], f64::from(chain_from_sphere[3])),
+            0,
+        )
+    }
+
     fn rebuild(&mut self) -> Result<()> {
         let mut links = Vec::new();
+        self.sweep = SweepModel::new(&self.robot, &self.chain, &self.fixed);
+        let world_poses = self.robot.link_poses(&self.fixed)?;
         for ls in &self.spheres.links {
             let (chain_link, chain_from_link) = self.frame_of(&ls.link)?;
             let p = &chain_from_link;
@@ -387,13 +550,38 @@ impl RobotCollision {
                     s4(&b, p)
                 }
             });
+            let link_pose = self
+                .robot
+                .link_index(&ls.link)
+                .ok()
+                .and_then(|i| world_poses.get(i));
+            let (sweep, sweep_by_joint) = match (&self.sweep, link_pose) {
+                (Some(model), Some(pose)) => {
+                    let centres: Vec<Point3<f64>> =
+                        ls.spheres.iter().map(|s| pose * s.center).collect();
+                    let by_joint = model.bound(chain_link, &centres, 0.0);
+                    (model.per_var(&by_joint, 0), by_joint)
+                }
+                _ => (vec![f64::INFINITY; self.chain.dof()], Vec::new()),
+            };
+            let spread = fine
+                .iter()
+                .map(|f| {
+                    let d = [f[0] - bound[0], f[1] - bound[1], f[2] - bound[2]];
+                    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+                })
+                .fold(0.0f32, f32::max)
+                * (1.0 + 1e-5);
             links.push(LinkGeom {
+                spread,
                 name: ls.link.clone(),
                 chain_link,
                 chain_from_link,
                 bound,
                 clusters,
                 fine,
+                sweep,
+                sweep_by_joint,
             });
         }
         // Links far along the chain move most and meet obstacles first: check them first.

@@ -214,11 +214,15 @@ pub fn validate_path(checker: &Checker, path: &[Vec<f64>], samples_per_radian: f
         let n = ((distance(&w[0], &w[1]) * samples_per_radian).ceil() as usize).max(1);
         for k in 1..=n {
             let t = k as f64 / n as f64;
-            let q: Vec<f64> = w[0]
-                .iter()
-                .zip(&w[1])
-                .map(|(a, b)| a + (b - a) * t)
-                .collect();
+            // The end exactly (interpolation at t = 1 can round past a joint limit).
+            let q: Vec<f64> = if k == n {
+                w[1].clone()
+            } else {
+                w[0].iter()
+                    .zip(&w[1])
+                    .map(|(a, b)| a + (b - a) * t)
+                    .collect()
+            };
             if !checker.is_valid(&q) {
                 return Err(PlanError::InvalidTrajectory {
                     segment: i,

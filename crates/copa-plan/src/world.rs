@@ -768,6 +768,53 @@ impl World {
         None
     }
 
+    /// [`World::intersects_shape_at`] with the shape grown by `margin` metres (a distance test
+    /// when the margin is positive).
+    pub(crate) fn intersects_shape_within(
+        &self,
+        shape: &dyn Shape,
+        pose: &PIso<f32>,
+        margin: f32,
+        skip: impl Fn(u32) -> bool,
+    ) -> Option<u32> {
+        if margin <= 0.0 {
+            return self.intersects_shape_at(shape, pose, skip);
+        }
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let (mut lo, mut hi) = aabb_arrays(&shape.compute_aabb(pose));
+        for k in 0..3 {
+            lo[k] -= margin;
+            hi[k] += margin;
+        }
+        let mut stack = vec![0u32];
+        while let Some(n) = stack.pop() {
+            let node = &self.nodes[n as usize];
+            if !boxes_overlap(lo, hi, node.lo, node.hi) {
+                continue;
+            }
+            if node.count == 0 {
+                stack.push(node.first);
+                stack.push(node.first + 1);
+                continue;
+            }
+            let first = node.first as usize;
+            for o in &self.sorted[first..first + node.count as usize] {
+                if !boxes_overlap(lo, hi, o.lo, o.hi) || skip(o.object) {
+                    continue;
+                }
+                let (opose, oshape) = &self.exact[o.exact as usize];
+                let d =
+                    parry3d::query::distance(pose, shape, opose, oshape.as_ref()).unwrap_or(0.0);
+                if d <= margin {
+                    return Some(o.object);
+                }
+            }
+        }
+        None
+    }
+
     /// The exact test of one ball (parry, no padding), for reference checks.
     pub(crate) fn ball_exact(
         &self,

@@ -5,9 +5,9 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use copa_plan::{
-    AttachedObject, Checker, ContactKind, PlanError, PlanStatus, PlannerSettings, Request,
-    RobotCollision, Sampler, Scene, ShapeSpec, VALIDATION_RESOLUTION, Validity, World, parry3d,
-    path_length, plan, rrt_connect, simplify, time_parameterize, validate_path,
+    AttachedObject, Checker, ContactKind, MotionCheck, PlanError, PlanStatus, PlannerSettings,
+    Request, RobotCollision, Sampler, Scene, ShapeSpec, VALIDATION_RESOLUTION, Validity, World,
+    parry3d, path_length, plan, rrt_connect, simplify, time_parameterize, validate_path,
 };
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -543,6 +543,72 @@ fn motion_checks_find_thin_obstacles_between_samples_of_a_coarse_resolution() {
     fine.set_resolution(64.0).expect("resolution");
     assert!(!fine.motion_valid(&start, &goal));
     assert!(fine.set_resolution(0.0).is_err());
+}
+
+#[test]
+fn swept_motions_are_free_between_their_samples() {
+    let checker = Checker::new(mixed_world(), panda());
+    assert!(checker.motion_is_proven());
+    let mut sampled = checker.clone();
+    sampled.set_motion_check(MotionCheck::Sampled);
+    assert!(!sampled.motion_is_proven());
+    let chain = checker.robot().chain().clone();
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(21);
+    let (mut proven, mut tried, mut sampled_only) = (0, 0, 0);
+    while tried < 150 {
+        let a: Vec<f64> = chain
+            .lower()
+            .iter()
+            .zip(chain.upper())
+            .map(|(l, u)| l + rng.random::<f64>() * (u - l))
+            .collect();
+        if !checker.is_valid(&a) {
+            continue;
+        }
+        let b: Vec<f64> = a
+            .iter()
+            .enumerate()
+            .map(|(i, x)| {
+                (x + 0.8 * (rng.random::<f64>() - 0.5)).clamp(chain.lower()[i], chain.upper()[i])
+            })
+            .collect();
+        if !checker.is_valid(&b) {
+            continue;
+        }
+        tried += 1;
+        let path = vec![a.clone(), b.clone()];
+        // A coarse resolution is enough for a proof.
+        if checker.motion_valid_at(&a, &b, 4.0) {
+            proven += 1;
+            validate_path(&checker, &path, 512.0).expect("a proven motion is free at 1/512 rad");
+            assert!(checker.motion_valid_at(&a, &b, 32.0));
+        }
+        if sampled.motion_valid_at(&a, &b, 4.0) && validate_path(&checker, &path, 512.0).is_err() {
+            sampled_only += 1;
+            assert!(!checker.motion_valid_at(&a, &b, 4.0));
+        }
+    }
+    assert!(proven > 30, "only {proven} of {tried} motions proven free");
+    // Sampling at 4 per radian lets some contacts through; the swept test never does.
+    assert!(
+        sampled_only > 0,
+        "no motion slipped through the sampled test"
+    );
+}
+
+#[test]
+fn plans_with_sampled_motions_are_still_validated() {
+    let (mut checker, start, goal) = wall_problem();
+    checker.set_motion_check(MotionCheck::Sampled);
+    let result = plan(
+        &checker,
+        &start,
+        std::slice::from_ref(&goal),
+        &PlannerSettings::default(),
+    )
+    .expect("plan");
+    assert!(result.report.solved());
+    validate_path(&checker, &result.path, VALIDATION_RESOLUTION).expect("valid path");
 }
 
 #[test]
