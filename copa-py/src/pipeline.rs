@@ -518,10 +518,32 @@ fn steps_list<'py>(
 #[derive(Debug)]
 pub(crate) struct PyExecution {
     exec: Execution,
+    /// The grasp's camera and trace, to hand the grasp executed back as a ``Grasp``.
+    grasp_view: Option<(Arc<View>, Trace)>,
 }
 
 #[pymethods]
 impl PyExecution {
+    /// Which of the grasp's candidates was executed (``None`` for a motion after the grasp).
+    /// ``plan_grasp`` falls back to the next candidate inside the part, best first, when the
+    /// chosen one cannot be reached or joined.
+    #[getter]
+    fn grasp_candidate(&self) -> Option<usize> {
+        self.exec.grasp_candidate
+    }
+
+    /// The grasp executed, with its own pre-grasp and lift (``None`` for a motion after the
+    /// grasp): pass it to ``copa.motion`` and ``copa.plan_motion``.
+    #[getter]
+    fn grasp(&self) -> Option<PyGrasp> {
+        let (view, trace) = self.grasp_view.as_ref()?;
+        Some(PyGrasp {
+            outcome: (**self.exec.grasp.as_ref()?).clone(),
+            view: Arc::clone(view),
+            trace: trace.clone(),
+        })
+    }
+
     /// The planned joints, in order.
     #[getter]
     fn joint_names(&self) -> Vec<String> {
@@ -829,7 +851,10 @@ fn plan_grasp(
             )
         })
         .map_err(|e| pipeline_error(&e))?;
-    Ok(PyExecution { exec })
+    Ok(PyExecution {
+        exec,
+        grasp_view: Some((Arc::clone(&grasp.view), grasp.trace.clone())),
+    })
 }
 
 /// Plans the post-grasp motion from ``start`` (the arm's current configuration, after the lift)
@@ -869,7 +894,10 @@ fn plan_motion(
             )
         })
         .map_err(|e| pipeline_error(&e))?;
-    Ok(PyExecution { exec })
+    Ok(PyExecution {
+        exec,
+        grasp_view: None,
+    })
 }
 
 /// An observation argument: a path to open or an Observation.
@@ -964,7 +992,15 @@ fn run(
         )?,
         execution: done
             .execution
-            .map(|exec| Py::new(py, PyExecution { exec }))
+            .map(|exec| {
+                Py::new(
+                    py,
+                    PyExecution {
+                        exec,
+                        grasp_view: None,
+                    },
+                )
+            })
             .transpose()?,
         plan_json,
     })

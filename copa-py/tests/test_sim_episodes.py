@@ -45,7 +45,7 @@ def test_closed_loop_episode_runs_to_an_outcome(task, tmp_path):
     assert (tmp_path / f"{task}-0-copa.png").is_file()
 
 
-@pytest.mark.parametrize(("task", "seed", "view"), [("scissors", 0, "after"), ("eraser", 4, "after"), ("eraser", 0, "grasp")])
+@pytest.mark.parametrize(("task", "seed", "view"), [("scissors", 0, "after"), ("eraser", 4, "after"), ("eraser", 0, "grasp"), ("sweep", 0, "after")])
 def test_episodes_that_succeed(task, seed, view):
     _skip_without_pipeline(f"test_episodes_that_succeed[{task}-{seed}-{view}]")
     # The book lifted off the scissors and set down aside; the eraser dropped into the open drawer:
@@ -53,6 +53,36 @@ def test_episodes_that_succeed(task, seed, view):
     o = run_episode(task, seed, "copa", motion_view=view)
     assert o.success, f"{task}: {o.stage}: {o.message}"
     assert o.stage is None and o.timings["execute_motion"] > 0
+
+
+def test_the_grasp_executed_is_handed_back():
+    _skip_without_pipeline("test_the_grasp_executed_is_handed_back")
+    from copa.sim import episode as ep
+    import numpy as np
+
+    # Sweep variation 0: the best candidate tilts a finger into the table; plan_grasp falls back
+    # to another candidate inside the handle and hands back that grasp, its own lift included.
+    scene = ep.load("sweep", 0)
+    try:
+        world, var = scene.world, scene.variation
+        settings = copa.PipelineSettings(seed=0)
+        cam, ids = ep.frame(world, "front")
+        vlm = ep._oracle(copa, cam, ids, world, var, settings, None, None)
+        grasp = copa.grasp(vlm, var.instruction, cam, settings)
+        plan = copa.plan_grasp(cam, grasp, start=world.joints(), seed=0)
+        used = plan.grasp
+        assert isinstance(used, copa.Grasp)
+        assert not np.allclose(np.asarray(used.world_from_hand), np.asarray(grasp.world_from_hand))
+        assert 0 <= plan.grasp_candidate < grasp.candidates
+        names = [c[0] for c in plan.configurations]
+        assert names == ["pre-grasp", "grasp", "lift"]
+        lift = np.asarray(used.lift)
+        # 10 cm up along the fitted table's normal.
+        up = lift[:3, 3] - np.asarray(used.world_from_hand)[:3, 3]
+        assert abs(np.linalg.norm(up) - 0.10) < 1e-6 and up[2] > 0.0995
+        assert used.part_name == grasp.part_name
+    finally:
+        scene.close()
 
 
 def test_eval_prints_table_and_json(tmp_path, capsys):

@@ -19,6 +19,7 @@ The pipeline, one step at a time (the GIL is released in every long call)::
     settings = copa.PipelineSettings(seed=0)
     grasp = copa.grasp(vlm, "hammer the nail into the block", camera, settings)
     reach = copa.plan_grasp(camera, grasp)                  # start -> pre-grasp -> grasp -> lift
+    grasp = reach.grasp                                     # the candidate executed (maybe a fall-back)
     motion = copa.motion(vlm, "hammer the nail into the block", camera, grasp, settings,
                          same_view=True)
     after = copa.plan_motion(camera, grasp, motion, start=reach.configurations[-1][1])

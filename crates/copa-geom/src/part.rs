@@ -31,6 +31,10 @@ pub struct PartSettings {
     pub open_kernel: usize,
     /// A part whose rotated rectangle is longer than `aspect_threshold` times its width is a vector.
     pub aspect_threshold: f64,
+    /// A part whose 3D points spread along their main axis more than `extent_threshold` times
+    /// as far as along the next one ([`PartModel::extent_ratio`]) is a vector too: a stem
+    /// pointing at the camera is short in the image but long in space.
+    pub extent_threshold: f64,
     /// Fraction of the vector's length by which each end is pulled inward.
     pub end_inset: f64,
     /// RANSAC for surfaces.
@@ -44,6 +48,7 @@ impl Default for PartSettings {
         PartSettings {
             open_kernel: 5,
             aspect_threshold: 3.0,
+            extent_threshold: 4.0,
             end_inset: 0.05,
             ransac: RansacSettings {
                 threshold: 0.005,
@@ -59,6 +64,13 @@ impl Default for PartSettings {
 impl PartSettings {
     /// Checks every field.
     pub fn validate(&self) -> Result<(), GeomError> {
+        if !(self.extent_threshold.is_finite() && self.extent_threshold >= 1.0) {
+            return Err(GeomError::InvalidParameter {
+                what: "extent_threshold".into(),
+                value: self.extent_threshold,
+                why: "must be finite and at least 1".into(),
+            });
+        }
         if !(self.aspect_threshold.is_finite() && self.aspect_threshold >= 1.0) {
             return Err(GeomError::InvalidParameter {
                 what: "aspect_threshold".into(),
@@ -149,6 +161,10 @@ pub struct PartModel {
     pub element: PartElement,
     /// Aspect ratio of the opened mask's minimum-area rectangle.
     pub aspect_ratio: f64,
+    /// How much farther the part's 3D points (every camera's) spread along their main axis
+    /// than along the next: the square root of the ratio of the two largest eigenvalues of
+    /// their covariance (infinite for collinear points).
+    pub extent_ratio: f64,
     /// Pixels in the mask as given.
     pub mask_pixels: usize,
     /// Pixels of the opened mask with a valid 3D point.
@@ -228,21 +244,51 @@ pub fn model_part_with(
     }
     let rect = mask_min_area_rect(&opened).ok_or_else(|| too_few(0))?;
     let aspect_ratio = rect.aspect_ratio();
-    let element = if aspect_ratio > settings.aspect_threshold {
-        model_vector(name, &opened, cloud, view, settings, &points, &extra)?
-    } else {
+    let extent_ratio = {
         let mut all = points.clone();
         all.extend_from_slice(&extra);
-        model_surface(name, view, settings, &all)?
+        extent_ratio_of(&all)
     };
+    let element =
+        if aspect_ratio > settings.aspect_threshold || extent_ratio > settings.extent_threshold {
+            model_vector(name, &opened, cloud, view, settings, &points, &extra)?
+        } else {
+            let mut all = points.clone();
+            all.extend_from_slice(&extra);
+            model_surface(name, view, settings, &all)?
+        };
     Ok(PartModel {
         name: name.to_string(),
         element,
         aspect_ratio,
+        extent_ratio,
         mask_pixels: mask.count(),
         valid_points: points.len(),
         rect,
     })
+}
+
+/// The square root of the ratio of the two largest eigenvalues of the points' covariance
+/// (1 for fewer than two distinct points, infinite for collinear ones).
+fn extent_ratio_of(points: &[Point3<f64>]) -> f64 {
+    if points.len() < 2 {
+        return 1.0;
+    }
+    let n = points.len() as f64;
+    let mean = points.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n;
+    let cov = points.iter().fold(nalgebra::Matrix3::zeros(), |a, p| {
+        let d = p.coords - mean;
+        a + d * d.transpose()
+    }) / n;
+    let mut ev: Vec<f64> = cov.symmetric_eigenvalues().iter().copied().collect();
+    ev.sort_by(|a, b| b.total_cmp(a));
+    if ev[0] <= 0.0 {
+        return 1.0;
+    }
+    if ev[1] <= ev[0] * 1e-12 {
+        return f64::INFINITY;
+    }
+    (ev[0] / ev[1]).sqrt()
 }
 
 fn model_vector(

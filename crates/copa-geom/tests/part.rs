@@ -241,3 +241,72 @@ fn depth_holes_and_too_few_points() {
         Err(GeomError::SizeMismatch { .. })
     ));
 }
+
+/// A stick lying along a low camera's line of sight is short in the image (its mask's rectangle
+/// is not slender) but long in space: its 3D extent makes it a vector.
+#[test]
+fn a_foreshortened_stick_is_a_vector_by_its_3d_extent() {
+    let cam = camera();
+    // 15 cm above the table, looking down the stick's axis from 60 cm away.
+    let pose = look_at(
+        &Point3::new(1.1, 0.0, 0.2),
+        &Point3::new(0.5, 0.0, 0.05),
+        &Vector3::z(),
+    );
+    let radius = 0.01;
+    let axis = Vector3::x();
+    let rotation = UnitQuaternion::rotation_between(&Vector3::z(), &axis).expect("not opposite");
+    let stick = Isometry3::from_parts(Translation3::new(0.5, 0.0, 0.05 + radius), rotation);
+    let scene = Scene {
+        objects: vec![
+            table(),
+            Object {
+                shape: Shape::Cylinder {
+                    pose: stick,
+                    radius,
+                    half_length: 0.075,
+                },
+                label: PART,
+                colour: [200, 120, 40],
+            },
+        ],
+    };
+    let r = render(&scene, &cam, &pose);
+    let cloud = OrganizedCloud::from_depth(&r.depth, &cam, &pose).expect("cloud");
+    let view = PartView {
+        camera: &cam,
+        world_from_camera: pose,
+        robot_base: Point3::origin(),
+    };
+    let mask = r.mask(PART);
+    let m = model_part("stick", &mask, &cloud, &view, &PartSettings::default()).expect("modelled");
+    assert!(
+        m.aspect_ratio < 3.0,
+        "the image alone says surface: aspect {}",
+        m.aspect_ratio
+    );
+    assert!(m.extent_ratio > 4.0, "extent {}", m.extent_ratio);
+    let PartElement::Vector { direction, .. } = m.element else {
+        panic!("expected a vector, got {:?}", m.element);
+    };
+    let err = angle_deg(&direction, &axis).min(angle_deg(&direction, &-axis));
+    assert!(err < 5.0, "direction off the axis by {err} degrees");
+
+    // Without the 3D criterion (a threshold no extent reaches) it is a surface.
+    let only_image = PartSettings {
+        extent_threshold: 1e9,
+        ..PartSettings::default()
+    };
+    let s = model_part("stick", &mask, &cloud, &view, &only_image).expect("modelled");
+    assert!(
+        matches!(s.element, PartElement::Surface { .. }),
+        "{:?}",
+        s.element
+    );
+    // A bad threshold is refused.
+    let bad = PartSettings {
+        extent_threshold: 0.5,
+        ..PartSettings::default()
+    };
+    assert!(model_part("stick", &mask, &cloud, &view, &bad).is_err());
+}

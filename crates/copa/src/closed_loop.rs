@@ -225,20 +225,23 @@ fn finish(
         alternative,
         ik_seconds,
         plan_seconds,
+        grasp_candidate: None,
+        grasp: None,
     })
 }
 
 /// The checkers of the grasp: before the fingers close (the hand may touch the object) and
-/// after (the object in the hand), and the held object.
+/// after (without the object: [`with_held`] attaches it for a candidate grasp), and the held
+/// object's points.
+#[allow(clippy::type_complexity)]
 fn grasp_checkers(
     view: &View,
     others: &[View],
     grasp: &GraspOutcome,
     robot: &RobotCollision,
-    link_from_tcp: &Isometry3<f64>,
     settings: &ExecutionSettings,
     ignore: &dyn Fn(&Point3<f64>) -> bool,
-) -> Result<(Checker, Checker), PipelineError> {
+) -> Result<(Checker, Checker, Vec<Point3<f64>>), PipelineError> {
     let (world_before, held) = world_filtered(
         view,
         others,
@@ -264,12 +267,45 @@ fn grasp_checkers(
     before.allow("panda_link0", "table");
     let mut after = Checker::new(world_after, robot.clone());
     after.allow("panda_link0", "table");
-    if let Some(obj) = attached_box(&held, &grasp.grasp.world_from_hand, link_from_tcp) {
-        after
-            .attach(&obj)
+    Ok((before, after, held))
+}
+
+/// `after` with the held object attached as it sits in the hand of `grasp`.
+fn with_held(
+    after: &Checker,
+    held: &[Point3<f64>],
+    grasp: &GraspOutcome,
+    link_from_tcp: &Isometry3<f64>,
+) -> Result<Checker, PipelineError> {
+    let mut out = after.clone();
+    if let Some(obj) = attached_box(
+        held,
+        &grasp.grasp.world_from_hand,
+        link_from_tcp,
+        &crate::execute::table_frame(grasp),
+    ) {
+        out.attach(&obj)
             .map_err(|e| component(Stage::Planning, e))?;
     }
-    Ok((before, after))
+    Ok(out)
+}
+
+/// How many of the kept candidates [`plan_grasp`] tries at most.
+pub const GRASP_TRIES: usize = 24;
+
+/// The grasp and then the other candidates inside the part, best first, at most
+/// [`GRASP_TRIES`] in all.
+pub(crate) fn grasp_order(grasp: &GraspOutcome) -> Vec<usize> {
+    let mut order = vec![grasp.chosen];
+    order.extend(
+        grasp
+            .kept_candidates
+            .iter()
+            .copied()
+            .filter(|&k| k != grasp.chosen && k < grasp.candidates.len()),
+    );
+    order.truncate(GRASP_TRIES);
+    order
 }
 
 /// Plans the grasp: from `start` (`None`: [`ExecutionSettings::start`]) through pre-grasp,
@@ -277,9 +313,16 @@ fn grasp_checkers(
 /// `others`. Points inside the robot's spheres at `start` are left out (see [`SelfFilter`]).
 /// The configurations are named `pre-grasp`, `grasp` and `lift`; the gripper closes at `grasp`.
 ///
+/// When the grasp cannot be reached or joined (a finger in the table, no path to the lift),
+/// the other candidates inside the part are tried in score order
+/// ([`GraspOutcome::kept_candidates`], at most [`GRASP_TRIES`] in all); the one used is
+/// [`Execution::grasp_candidate`], and [`Execution::grasp`] is the outcome with it as the grasp
+/// (its own pre-grasp and lift), which the motion module and [`plan_motion`] must then be given.
+///
 /// # Errors
-/// [`PipelineError::Input`] for a bad start, [`PipelineError::Unreachable`],
-/// [`PipelineError::NoPath`], [`PipelineError::Component`] as [`plan_execution`].
+/// [`PipelineError::Input`] for a bad start; when no candidate works, the first one's
+/// [`PipelineError::Unreachable`], [`PipelineError::NoPath`] or [`PipelineError::Component`]
+/// as [`plan_execution`].
 pub fn plan_grasp(
     view: &View,
     others: &[View],
@@ -294,44 +337,94 @@ pub fn plan_grasp(
     let (mut ik, link_from_tcp) = tcp_solver(robot, settings)?;
     let spheres = robot_spheres(robot, &start, filter.robot_padding)?;
     let ignore = |p: &Point3<f64>| inside_any(&spheres, p);
-    let (before, after) = grasp_checkers(
-        view,
-        others,
-        grasp,
-        robot,
-        &link_from_tcp,
-        settings,
-        &ignore,
-    )?;
+    let (before, after_base, held) = grasp_checkers(view, others, grasp, robot, settings, &ignore)?;
+    let mut first_error = None;
+    let mut ik_seconds = 0.0;
+    for index in grasp_order(grasp) {
+        let Some(candidate) = grasp.with_candidate(index) else {
+            continue;
+        };
+        let after = with_held(&after_base, &held, &candidate, &link_from_tcp)?;
+        let attempt = reach_grasp(
+            &mut ik,
+            settings,
+            robot,
+            &link_from_tcp,
+            &start,
+            &candidate,
+            &before,
+            &after,
+            &mut ik_seconds,
+        );
+        match attempt {
+            Ok(mut e) => {
+                e.grasp_candidate = Some(index);
+                e.grasp = Some(Box::new(candidate));
+                return Ok(e);
+            }
+            Err(e) if e.is_infeasible() => {
+                first_error.get_or_insert(e);
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    Err(first_error.unwrap_or_else(|| PipelineError::NoGrasp {
+        object: grasp.object,
+        part: grasp.part_name.clone(),
+        proposed: grasp.candidates.len(),
+        dilations: grasp.dilations,
+    }))
+}
+
+/// IK for the pre-grasp, grasp and lift of `grasp` and the motions joining them.
+#[allow(clippy::too_many_arguments)]
+fn reach_grasp(
+    ik: &mut IkSolver,
+    settings: &ExecutionSettings,
+    robot: &RobotCollision,
+    link_from_tcp: &Isometry3<f64>,
+    start: &[f64],
+    grasp: &GraspOutcome,
+    before: &Checker,
+    after: &Checker,
+    ik_seconds: &mut f64,
+) -> Result<Execution, PipelineError> {
     let poses = [
-        ("pre-grasp", grasp.pre_grasp, Gripper::Open, &before),
+        ("pre-grasp", grasp.pre_grasp, Gripper::Open, before),
         (
             "grasp",
             grasp.grasp.world_from_hand,
             Gripper::Closed,
-            &before,
+            before,
         ),
-        ("lift", grasp.lift, Gripper::Closed, &after),
+        ("lift", grasp.lift, Gripper::Closed, after),
     ];
     let t_ik = Instant::now();
     let mut configurations = Vec::with_capacity(3);
-    let mut seed = start.clone();
+    let mut seed = start.to_vec();
     for (name, pose, gripper, checker) in &poses {
-        let q = solve_pose(&mut ik, settings, checker, name, pose, &seed)?;
+        let q = solve_pose(ik, settings, checker, name, pose, &seed);
+        let q = match q {
+            Ok(q) => q,
+            Err(e) => {
+                *ik_seconds += t_ik.elapsed().as_secs_f64();
+                return Err(e);
+            }
+        };
         seed.clone_from(&q);
         configurations.push(((*name).to_owned(), q, *gripper));
     }
-    let ik_seconds = t_ik.elapsed().as_secs_f64();
+    *ik_seconds += t_ik.elapsed().as_secs_f64();
     finish(
         robot,
-        &link_from_tcp,
-        start,
+        link_from_tcp,
+        start.to_vec(),
         configurations,
-        &[&before, &before, &after],
+        &[before, before, after],
         &[false, false, true],
         Vec::new(),
         None,
-        ik_seconds,
+        *ik_seconds,
         settings,
     )
 }
@@ -367,7 +460,12 @@ pub fn plan_motion(
     check_start(robot, start)?;
     let (mut ik, link_from_tcp) = tcp_solver(robot, settings)?;
     let held = held_points(grasp_view, grasp);
-    let attached = attached_box(&held, &grasp.grasp.world_from_hand, &link_from_tcp);
+    let attached = attached_box(
+        &held,
+        &grasp.grasp.world_from_hand,
+        &link_from_tcp,
+        &crate::execute::table_frame(grasp),
+    );
     let spheres = robot_spheres(robot, start, filter.robot_padding)?;
     // The held object's box where the hand is now.
     let boxes: Vec<(Isometry3<f64>, Vector3<f64>)> = match &attached {
@@ -403,7 +501,7 @@ pub fn plan_motion(
             .map_err(|e| component(Stage::Planning, e))?;
     }
     let mut contact = after.clone();
-    contact.allow("grasped", "scene");
+    crate::execute::allow_contact(&mut contact);
     let checker_for = |j: usize| if j == 0 { &after } else { &contact };
 
     let t_ik = Instant::now();
@@ -629,6 +727,27 @@ fn one_after_the_other(mut a: Execution, b: Execution) -> Execution {
     a
 }
 
+/// `motion` (P1..PN and its alternatives, solved for a grasp whose hand pose was `old`) for
+/// the same object motion held by another grasp of the same object at `new` (both at the grasp,
+/// world frame): each hand pose `T` becomes `T * old^-1 * new`.
+#[must_use]
+pub fn motion_for_grasp(
+    motion: &MotionOutcome,
+    old: &Isometry3<f64>,
+    new: &Isometry3<f64>,
+) -> MotionOutcome {
+    let change = old.inverse() * new;
+    let mut out = motion.clone();
+    for step in out
+        .steps
+        .iter_mut()
+        .chain(out.alternatives.iter_mut().flatten())
+    {
+        step.world_from_hand *= change;
+    }
+    out
+}
+
 /// What [`run_capture`] produced.
 #[derive(Debug, Clone)]
 pub struct CaptureRun {
@@ -725,12 +844,23 @@ pub fn run_capture<V: Vlm>(
                         .last()
                         .map_or_else(|| reach.start.clone(), |c| c.1.clone()),
                 };
+                // The grasp executed may be a fall-back candidate: the rest is planned for it.
+                let used = reach.grasp.as_deref().unwrap_or(&r.grasp);
+                let motion = if state.is_none() && used.chosen != r.grasp.chosen {
+                    motion_for_grasp(
+                        &r.motion,
+                        &r.grasp.grasp.world_from_hand,
+                        &used.grasp.world_from_hand,
+                    )
+                } else {
+                    r.motion.clone()
+                };
                 let rest = plan_motion(
                     &motion_views[0],
                     &motion_views[1..],
                     view,
-                    &r.grasp,
-                    &r.motion,
+                    used,
+                    &motion,
                     &robot,
                     &from,
                     execution,
@@ -749,7 +879,12 @@ pub fn run_capture<V: Vlm>(
             )
         };
         let e = match planned {
-            Ok(e) => e,
+            Ok(e) => {
+                if let Some(g) = &e.grasp {
+                    r.grasp = (**g).clone();
+                }
+                e
+            }
             Err(error) => {
                 if let Some(dir) = &images {
                     let _ = r.trace.write_images(dir);
@@ -984,6 +1119,84 @@ mod tests {
         let end = exec.hand_path.last().expect("hand path");
         let target = steps[1].world_from_hand.translation.vector;
         assert!((end.coords - target).norm() < 1e-3, "{end:?} vs {target:?}");
+    }
+
+    #[test]
+    fn an_unreachable_grasp_falls_back_to_the_next_kept_candidate() {
+        let (view, mut grasp, motion, _) = hammer();
+        let robot = RobotCollision::panda().expect("Panda");
+        let settings = ExecutionSettings::default();
+        assert!(
+            grasp.kept_candidates.len() > 1,
+            "the part keeps several candidates"
+        );
+        assert_eq!(grasp.kept_candidates[0], grasp.chosen);
+        // The chosen candidate moved 3 m away: out of the arm's reach.
+        let chosen = grasp.chosen;
+        let far = Isometry3::translation(3.0, 0.0, 0.0) * grasp.grasp.world_from_hand;
+        grasp.candidates[chosen].world_from_hand = far;
+        let grasp = grasp.with_candidate(chosen).expect("in range");
+        let exec = plan_grasp(
+            &view,
+            &[],
+            &grasp,
+            &robot,
+            None,
+            &settings,
+            &SelfFilter::default(),
+        )
+        .expect("another candidate is reachable");
+        let used = exec.grasp_candidate.expect("the grasp was planned here");
+        assert_ne!(used, chosen);
+        assert!(grasp.kept_candidates.contains(&used));
+        let g = exec.grasp.as_deref().expect("the grasp used");
+        assert_eq!(g.chosen, used);
+        assert_eq!(g.grasp, grasp.candidates[used]);
+        // Its own pre-grasp (10 cm back along its approach) and lift (10 cm up).
+        let at = g.grasp.world_from_hand.translation.vector;
+        let back = g.pre_grasp.translation.vector - at;
+        assert!((back + g.grasp.approach() * 0.10).norm() < 1e-9, "{back}");
+        let up = g.lift.translation.vector - at;
+        assert!((up - g.up() * 0.10).norm() < 1e-9, "{up}");
+        // The hand ends at that lift.
+        let end = exec.hand_path.last().expect("path");
+        assert!((end.coords - g.lift.translation.vector).norm() < 1e-3);
+
+        // The motion for the grasp used moves the object the same way.
+        let moved = motion_for_grasp(
+            &motion,
+            &grasp.grasp.world_from_hand,
+            &g.grasp.world_from_hand,
+        );
+        for (a, b) in motion.steps.iter().zip(&moved.steps) {
+            let object_a = a.world_from_hand * grasp.grasp.world_from_hand.inverse();
+            let object_b = b.world_from_hand * g.grasp.world_from_hand.inverse();
+            assert!(
+                (object_a.to_homogeneous() - object_b.to_homogeneous())
+                    .abs()
+                    .max()
+                    < 1e-9
+            );
+        }
+        assert_eq!(moved.alternatives.len(), motion.alternatives.len());
+
+        // With no candidate reachable, the first one's error comes back.
+        let mut none = grasp.clone();
+        for c in &mut none.candidates {
+            c.world_from_hand = Isometry3::translation(3.0, 0.0, 0.0) * c.world_from_hand;
+        }
+        let e = plan_grasp(
+            &view,
+            &[],
+            &none,
+            &robot,
+            None,
+            &settings,
+            &SelfFilter::default(),
+        )
+        .expect_err("nothing reachable");
+        assert!(e.is_infeasible(), "{e}");
+        assert_eq!(e.stage(), Stage::Ik, "{e}");
     }
 
     #[test]

@@ -106,6 +106,12 @@ pub struct Execution {
     pub ik_seconds: f64,
     /// Planning time in total (search, shortcutting, timing, final check).
     pub plan_seconds: f64,
+    /// Which of the grasp's candidates was executed, when the execution planned the grasp
+    /// (`None`: it started after the grasp).
+    pub grasp_candidate: Option<usize>,
+    /// The grasp outcome with that candidate as the grasp (its pre-grasp and lift), when it was
+    /// planned here: the grasp the motion module and the post-grasp planning must use.
+    pub grasp: Option<Box<GraspOutcome>>,
 }
 
 pub(crate) fn component(stage: Stage, e: impl std::fmt::Display) -> PipelineError {
@@ -145,6 +151,36 @@ pub(crate) fn table_frame(grasp: &GraspOutcome) -> (Point3<f64>, Vector3<f64>) {
     };
     (table_point, up)
 }
+
+/// Whether world point `p` projects into `silhouette` in `view` at or behind (no nearer than
+/// [`OBJECT_DEPTH_TOLERANCE`] in front of) the surface `view` sees at that pixel; a pixel
+/// without depth counts as behind.
+fn behind_silhouette(view: &View, silhouette: &Mask, p: &Point3<f64>) -> bool {
+    let camera_from_world = view.world_from_camera.inverse();
+    let c = camera_from_world * p;
+    if c.z <= 0.0 {
+        return false;
+    }
+    let Some(px) = view.camera.project(&c) else {
+        return false;
+    };
+    let (u, v) = (px.x.round(), px.y.round());
+    let (w, h) = (view.cloud.width(), view.cloud.height());
+    if !(u >= 0.0 && v >= 0.0 && (u as usize) < w && (v as usize) < h) {
+        return false;
+    }
+    let (u, v) = (u as usize, v as usize);
+    if !silhouette.get(u, v) {
+        return false;
+    }
+    let seen = view.cloud.points()[v * w + u];
+    !copa_geom::cloud::is_finite(&seen)
+        || c.z >= (camera_from_world * seen).z - OBJECT_DEPTH_TOLERANCE
+}
+
+/// How far in front of the surface the first camera sees a point of another camera may lie
+/// and still be the grasped object's, metres.
+const OBJECT_DEPTH_TOLERANCE: f64 = 0.01;
 
 /// [`world_of`] with the grasped object's pixels given by `object_mask` (`None`: the view shows
 /// no pixel of the grasped object where the grasp saw it) and every point for which `ignore`
@@ -204,12 +240,20 @@ pub(crate) fn world_filtered(
             }
         }
     }
+    // Their points that fall inside the grasped object's (dilated) silhouette in this view,
+    // at or behind the surface this view sees there, are the object's far side (or hidden
+    // behind it, where this view alone would have seen nothing either).
+    let behind_object = |p: &Point3<f64>| {
+        object
+            .as_ref()
+            .is_some_and(|m| behind_silhouette(view, m, p))
+    };
     for other in others {
         for p in other.cloud.points() {
             if !copa_geom::cloud::is_finite(p) || height(p) < settings.table_margin || ignore(p) {
                 continue;
             }
-            if held_cells.contains(&cell(p)) {
+            if held_cells.contains(&cell(p)) || behind_object(p) {
                 near_object.push(*p);
             } else {
                 scene.push(*p);
@@ -239,29 +283,61 @@ pub(crate) fn world_filtered(
     Ok((world, held))
 }
 
-/// The grasped object as a box in the hand frame around its points.
+/// Side of the cells the held object's points are grouped into, in the hand frame, metres.
+const HELD_CELL: f64 = 0.02;
+/// Padding of each held cell's box, metres.
+const HELD_PADDING: f64 = 0.005;
+
+/// The grasped object attached to the hand: its points in the hand frame grouped into cells of
+/// [`HELD_CELL`], each cell a box around its points padded by [`HELD_PADDING`]. One box around
+/// every point would be axis-aligned in the hand frame: for a tilted hand it would reach far
+/// beyond the object (into the table, into neighbours). Each box is then clipped at the table:
+/// at the grasp its lowest corner is raised to the plane (`floor`: a point on the table and its
+/// upward unit normal), so the object resting on the table does not start in collision with it.
 pub(crate) fn attached_box(
     held: &[Point3<f64>],
     world_from_hand: &Isometry3<f64>,
     link_from_tcp: &Isometry3<f64>,
+    floor: &(Point3<f64>, Vector3<f64>),
 ) -> Option<AttachedObject> {
     let hand_from_world = world_from_hand.inverse();
-    let local: Vec<Point3<f64>> = held.iter().map(|p| hand_from_world * p).collect();
-    let first = local.first()?;
-    let (mut lo, mut hi) = (first.coords, first.coords);
-    for p in &local {
-        lo = lo.inf(&p.coords);
-        hi = hi.sup(&p.coords);
+    let mut cells: std::collections::BTreeMap<[i64; 3], (Vector3<f64>, Vector3<f64>)> =
+        std::collections::BTreeMap::new();
+    for p in held {
+        let l = (hand_from_world * p).coords;
+        let key = [
+            (l.x / HELD_CELL).floor() as i64,
+            (l.y / HELD_CELL).floor() as i64,
+            (l.z / HELD_CELL).floor() as i64,
+        ];
+        let e = cells.entry(key).or_insert((l, l));
+        e.0 = e.0.inf(&l);
+        e.1 = e.1.sup(&l);
     }
-    let half = (hi - lo) / 2.0 + Vector3::repeat(0.005);
-    let centre = (hi + lo) / 2.0;
+    if cells.is_empty() {
+        return None;
+    }
+    let up = hand_from_world.rotation * floor.1;
+    let table = (hand_from_world * floor.0).coords;
+    let shapes = cells
+        .values()
+        .map(|(lo, hi)| {
+            let (centre, half) = clip_at_floor(
+                (hi + lo) / 2.0,
+                (hi - lo) / 2.0 + Vector3::repeat(HELD_PADDING),
+                &up,
+                &table,
+            );
+            (
+                link_from_tcp * Isometry3::translation(centre.x, centre.y, centre.z),
+                ShapeSpec::Box { half_extents: half },
+            )
+        })
+        .collect();
     Some(AttachedObject {
         id: "grasped".into(),
         link: "panda_hand".into(),
-        shapes: vec![(
-            link_from_tcp * Isometry3::translation(centre.x, centre.y, centre.z),
-            ShapeSpec::Box { half_extents: half },
-        )],
+        shapes,
         touch_links: vec![
             "panda_hand".into(),
             "panda_leftfinger".into(),
@@ -270,17 +346,93 @@ pub(crate) fn attached_box(
     })
 }
 
+/// A box (`centre`, `half` extents, axis-aligned in its frame) shrunk along the axis nearest
+/// `up` so that its lowest corner is no lower than the plane through `table` with normal `up`
+/// (all in the box's frame). The face away from the table stays; a box entirely below keeps a
+/// millimetre of thickness.
+fn clip_at_floor(
+    mut centre: Vector3<f64>,
+    mut half: Vector3<f64>,
+    up: &Vector3<f64>,
+    table: &Vector3<f64>,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let lowest = (centre - table).dot(up) - half.dot(&up.abs());
+    if lowest >= 0.0 {
+        return (centre, half);
+    }
+    let k = up.iamax();
+    let a = up[k].abs();
+    if a < 1e-9 {
+        return (centre, half);
+    }
+    let shrink = (-lowest / (2.0 * a)).min(half[k] - 0.0005).max(0.0);
+    half[k] -= shrink;
+    centre[k] += shrink * up[k].signum();
+    (centre, half)
+}
+
 /// Plans the arm's motion through every pose of `run` (see the [module docs](self)).
 ///
 /// `view` is the camera the grasp was chosen in; `others` are further cameras of the same moment,
 /// whose points join the collision world. `start` is the arm's current configuration (the
 /// capture's joint state); `None` uses [`ExecutionSettings::start`].
 ///
+/// When the grasp cannot be reached or joined, the other candidates inside the part are tried
+/// in score order as [`plan_grasp`](crate::closed_loop::plan_grasp) does, each with P1..PN
+/// moved to it ([`motion_for_grasp`](crate::closed_loop::motion_for_grasp)); the one used is
+/// [`Execution::grasp_candidate`] and [`Execution::grasp`].
+///
 /// # Errors
 /// [`PipelineError::Unreachable`] naming the pose and the IK error, [`PipelineError::NoPath`]
 /// with the planner's statistics, [`PipelineError::Component`] for a broken robot model or
 /// settings.
 pub fn plan_execution(
+    view: &View,
+    others: &[View],
+    run: &Run,
+    robot: &RobotCollision,
+    start: Option<&[f64]>,
+    settings: &ExecutionSettings,
+) -> Result<Execution, PipelineError> {
+    let mut first_error = None;
+    for index in crate::closed_loop::grasp_order(&run.grasp) {
+        let candidate = if index == run.grasp.chosen {
+            std::borrow::Cow::Borrowed(run)
+        } else {
+            let Some(grasp) = run.grasp.with_candidate(index) else {
+                continue;
+            };
+            let mut other = run.clone();
+            other.motion = crate::closed_loop::motion_for_grasp(
+                &run.motion,
+                &run.grasp.grasp.world_from_hand,
+                &grasp.grasp.world_from_hand,
+            );
+            other.grasp = grasp;
+            std::borrow::Cow::Owned(other)
+        };
+        match plan_execution_once(view, others, &candidate, robot, start, settings) {
+            Ok(mut e) => {
+                e.grasp_candidate = Some(index);
+                e.grasp = Some(Box::new(candidate.grasp.clone()));
+                return Ok(e);
+            }
+            Err(e) if e.is_infeasible() => {
+                first_error.get_or_insert(e);
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    Err(first_error.unwrap_or_else(|| PipelineError::NoGrasp {
+        object: run.grasp.object,
+        part: run.grasp.part_name.clone(),
+        proposed: run.grasp.candidates.len(),
+        dilations: run.grasp.dilations,
+    }))
+}
+
+/// [`plan_execution`] for the grasp of `run` alone.
+fn plan_execution_once(
     view: &View,
     others: &[View],
     run: &Run,
@@ -311,13 +463,18 @@ pub fn plan_execution(
     before.allow("panda_link0", "table");
     let mut after = Checker::new(world_after, robot.clone());
     after.allow("panda_link0", "table");
-    if let Some(obj) = attached_box(&held, &run.grasp.grasp.world_from_hand, &link_from_tcp) {
+    if let Some(obj) = attached_box(
+        &held,
+        &run.grasp.grasp.world_from_hand,
+        &link_from_tcp,
+        &table_frame(&run.grasp),
+    ) {
         after
             .attach(&obj)
             .map_err(|e| component(Stage::Planning, e))?;
     }
     let mut contact = after.clone();
-    contact.allow("grasped", "scene");
+    crate::execute::allow_contact(&mut contact);
     // Before the grasp the hand and fingers may touch the grasped object's voxels (they close
     // around it); every other link keeps clear of them, and everything keeps clear of the rest.
 
@@ -406,7 +563,18 @@ pub fn plan_execution(
         alternative: turn,
         ik_seconds,
         plan_seconds,
+        grasp_candidate: Some(run.grasp.chosen),
+        grasp: None,
     })
+}
+
+/// The follow-up actions after P1 are contact motions: the held object and the fingers that
+/// hold it may touch the scene's voxels (what they strike, push or sweep); never the table,
+/// and no other link.
+pub(crate) fn allow_contact(checker: &mut Checker) {
+    for link in ["grasped", "panda_leftfinger", "panda_rightfinger"] {
+        checker.allow(link, "scene");
+    }
 }
 
 /// A configuration per pose of `steps`, each the IK solution nearest the one before (from
@@ -570,4 +738,230 @@ pub(crate) fn join(motions: &[Motion], joint_names: &[String]) -> Trajectory {
         offset = out.times.last().copied().unwrap_or(offset);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The points of a 20 x 3 x 3 cm bar lying on the table (z = 0), every 5 mm.
+    fn bar() -> Vec<Point3<f64>> {
+        let mut out = Vec::new();
+        for i in 0..=40 {
+            for j in 0..=6 {
+                for k in 0..=6 {
+                    out.push(Point3::new(
+                        0.5 + 0.005 * f64::from(i) - 0.1,
+                        0.005 * f64::from(j) - 0.015,
+                        0.005 * f64::from(k),
+                    ));
+                }
+            }
+        }
+        out
+    }
+
+    fn boxes(obj: &AttachedObject) -> Vec<(Isometry3<f64>, Vector3<f64>)> {
+        obj.shapes
+            .iter()
+            .map(|(pose, shape)| match shape {
+                ShapeSpec::Box { half_extents } => (*pose, *half_extents),
+                other => panic!("a box, not {other:?}"),
+            })
+            .collect()
+    }
+
+    /// The lowest corner of a box at `world_from_box`, height above z = 0.
+    fn lowest(world_from_box: &Isometry3<f64>, half: &Vector3<f64>) -> f64 {
+        let mut low = f64::INFINITY;
+        for s in 0..8 {
+            let c = Point3::new(
+                if s & 1 == 0 { half.x } else { -half.x },
+                if s & 2 == 0 { half.y } else { -half.y },
+                if s & 4 == 0 { half.z } else { -half.z },
+            );
+            low = low.min((world_from_box * c).z);
+        }
+        low
+    }
+
+    #[test]
+    fn a_tilted_grasp_holds_cell_boxes_clipped_at_the_table() {
+        let held = bar();
+        // A top-down hand tilted 30 degrees about its x axis, over the bar's middle.
+        let down =
+            nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        let tilt = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.5);
+        let hand = Isometry3::from_parts(nalgebra::Translation3::new(0.5, 0.0, 0.02), down * tilt);
+        let floor = (Point3::origin(), Vector3::z());
+        let link_from_tcp = Isometry3::translation(0.0, 0.0, 0.1034);
+        let obj = attached_box(&held, &hand, &link_from_tcp, &floor).expect("points");
+        let b = boxes(&obj);
+        assert!(b.len() > 10, "one box per occupied cell, got {}", b.len());
+        let world_from_link = hand * link_from_tcp.inverse();
+        // Every point lies inside some box, and no box reaches below the table.
+        for p in &held {
+            let inside = b.iter().any(|(pose, half)| {
+                let l = (world_from_link * pose).inverse_transform_point(p);
+                l.x.abs() <= half.x + 1e-9
+                    && l.y.abs() <= half.y + 1e-9
+                    && l.z.abs() <= half.z + 1e-9
+            });
+            // Points at the very bottom may be cut by the clip; those above 5 mm must be kept.
+            assert!(inside || p.z < 0.006, "{p} is in no box");
+        }
+        for (pose, half) in &b {
+            let low = lowest(&(world_from_link * pose), half);
+            assert!(low >= -1e-9, "a box reaches {low} m below the table");
+        }
+        // One box around everything (the old model) would have gone 2 cm into the table.
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = -lo;
+        for p in &held {
+            let l = hand.inverse_transform_point(p).coords;
+            lo = lo.inf(&l);
+            hi = hi.sup(&l);
+        }
+        let whole = lowest(
+            &(hand
+                * Isometry3::translation(
+                    (lo.x + hi.x) / 2.0,
+                    (lo.y + hi.y) / 2.0,
+                    (lo.z + hi.z) / 2.0,
+                )),
+            &((hi - lo) / 2.0),
+        );
+        assert!(whole < -0.01, "{whole}");
+    }
+
+    /// A 6 cm cube on the table seen by a camera in front and one behind.
+    #[test]
+    fn the_other_cameras_far_side_of_the_object_is_the_objects() {
+        use copa_geom::camera::PinholeCamera;
+        use copa_geom::cloud::OrganizedCloud;
+        use copa_geom::synthetic::{Object, Scene, Shape, look_at, render};
+        let scene = Scene {
+            objects: vec![
+                Object {
+                    shape: Shape::Plane {
+                        point: Point3::origin(),
+                        normal: Vector3::z_axis(),
+                    },
+                    label: 1,
+                    colour: [100, 100, 100],
+                },
+                Object {
+                    shape: Shape::Cuboid {
+                        pose: Isometry3::translation(0.0, 0.0, 0.03),
+                        half_extents: Vector3::repeat(0.03),
+                    },
+                    label: 2,
+                    colour: [200, 50, 50],
+                },
+                // Another object beside the cube, seen by both cameras.
+                Object {
+                    shape: Shape::Cuboid {
+                        pose: Isometry3::translation(0.0, 0.15, 0.03),
+                        half_extents: Vector3::repeat(0.03),
+                    },
+                    label: 3,
+                    colour: [50, 50, 200],
+                },
+            ],
+        };
+        let camera = PinholeCamera::new(320, 240, 300.0, 300.0, 159.5, 119.5).expect("camera");
+        let view_at = |eye: Point3<f64>| {
+            let pose = look_at(&eye, &Point3::new(0.0, 0.05, 0.03), &Vector3::z());
+            let r = render(&scene, &camera, &pose);
+            let cloud = OrganizedCloud::from_depth(&r.depth, &camera, &pose).expect("cloud");
+            let view = View {
+                name: "cam".into(),
+                rgb: image::RgbImage::new(320, 240),
+                cloud,
+                camera,
+                world_from_camera: pose,
+                robot: None,
+                others: Vec::new(),
+            };
+            (view, r.mask(2), r.mask(3))
+        };
+        let (front, cube, _) = view_at(Point3::new(0.6, 0.05, 0.4));
+        let (back, back_cube, back_other) = view_at(Point3::new(-0.6, 0.05, 0.4));
+        let silhouette = cube.dilate(2);
+        let points = |mask: &Mask| -> Vec<Point3<f64>> {
+            back.cloud
+                .masked(mask)
+                .expect("same size")
+                .into_iter()
+                .map(|(_, p)| p)
+                .collect()
+        };
+        // The back camera's view of the cube: its far side, which the front camera cannot see.
+        let far = points(&back_cube);
+        assert!(far.len() > 100);
+        let hits = far
+            .iter()
+            .filter(|p| behind_silhouette(&front, &silhouette, p))
+            .count();
+        assert!(
+            hits as f64 > 0.95 * far.len() as f64,
+            "{hits} of {} far-side points are the object's",
+            far.len()
+        );
+        // The other object is not.
+        let other = points(&back_other);
+        assert!(other.len() > 100);
+        assert!(
+            other
+                .iter()
+                .all(|p| !behind_silhouette(&front, &silhouette, p))
+        );
+        // Nor a point in front of the cube, between it and the camera.
+        assert!(!behind_silhouette(
+            &front,
+            &silhouette,
+            &Point3::new(0.1, 0.0, 0.08)
+        ));
+    }
+
+    #[test]
+    fn clipping_keeps_the_face_away_from_the_table() {
+        let up = Vector3::z();
+        let table = Vector3::zeros();
+        // Above the table: unchanged.
+        let (c, h) = clip_at_floor(
+            Vector3::new(0.0, 0.0, 0.05),
+            Vector3::repeat(0.01),
+            &up,
+            &table,
+        );
+        assert_eq!(
+            (c, h),
+            (Vector3::new(0.0, 0.0, 0.05), Vector3::repeat(0.01))
+        );
+        // 1 cm into the table: the bottom rises to the plane, the top stays.
+        let (c, h) = clip_at_floor(
+            Vector3::new(0.0, 0.0, 0.0),
+            Vector3::repeat(0.01),
+            &up,
+            &table,
+        );
+        assert!((c.z - h.z - 0.0).abs() < 1e-12, "bottom at {}", c.z - h.z);
+        assert!((c.z + h.z - 0.01).abs() < 1e-12, "top at {}", c.z + h.z);
+        // Upside down (the table's normal is -z in the box frame): the same from the other side.
+        let (c, h) = clip_at_floor(Vector3::zeros(), Vector3::repeat(0.01), &-up, &table);
+        assert!((c.z + h.z).abs() < 1e-12 && (c.z - h.z + 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn contact_motions_let_the_fingers_touch_the_scene_but_not_the_table() {
+        let robot = RobotCollision::panda().expect("Panda");
+        let mut c = Checker::new(World::new(), robot);
+        allow_contact(&mut c);
+        for link in ["grasped", "panda_leftfinger", "panda_rightfinger"] {
+            assert!(c.allowed().is_allowed(link, "scene"), "{link}");
+            assert!(!c.allowed().is_allowed(link, "table"), "{link}");
+        }
+        assert!(!c.allowed().is_allowed("panda_hand", "scene"));
+    }
 }

@@ -96,6 +96,11 @@ pub struct GraspOutcome {
     pub candidates: Vec<Grasp>,
     /// How many candidates fell inside the part (after the dilations).
     pub kept: usize,
+    /// The candidates inside the part, as indices into `candidates`, best first: the grasp
+    /// and the fall-backs the execution tries when it cannot reach it.
+    pub kept_candidates: Vec<usize>,
+    /// Which of `candidates` the grasp is.
+    pub chosen: usize,
     /// Dilations of the part mask needed.
     pub dilations: usize,
     /// The pre-grasp pose: P0 backed off along its approach.
@@ -114,6 +119,25 @@ impl GraspOutcome {
     #[must_use]
     pub fn up(&self) -> Vector3<f64> {
         table_up(self.table.as_ref())
+    }
+}
+
+impl GraspOutcome {
+    /// The same outcome with candidate `index` (into `candidates`) as the grasp: its pre-grasp
+    /// pose backed off along its own approach and its lift raised by the same distances as the
+    /// chosen grasp's. `None` for an index out of range.
+    #[must_use]
+    pub fn with_candidate(&self, index: usize) -> Option<GraspOutcome> {
+        let grasp = self.candidates.get(index)?.clone();
+        let old = self.grasp.world_from_hand.translation.vector;
+        let back = (self.pre_grasp.translation.vector - old).norm();
+        let raise = self.lift.translation.vector - old;
+        let mut out = self.clone();
+        out.pre_grasp = Translation3::from(-grasp.approach() * back) * grasp.world_from_hand;
+        out.lift = Translation3::from(raise) * grasp.world_from_hand;
+        out.grasp = grasp;
+        out.chosen = index;
+        Some(out)
     }
 }
 
@@ -255,6 +279,8 @@ pub fn task_oriented_grasp<V: Vlm>(
         grasp,
         candidates,
         kept: selection.kept.len(),
+        kept_candidates: selection.kept.clone(),
+        chosen: best,
         dilations: selection.dilations,
         pre_grasp,
         lift,

@@ -401,3 +401,41 @@ fn a_view_after_the_lift_moves_the_hand_from_where_it_is() {
         "P1 differs by {d} m between O0+grasp and the lifted view"
     );
 }
+
+#[test]
+fn an_unreachable_grasp_falls_back_to_another_candidate_with_the_motion_moved_to_it() {
+    use copa::{ExecutionSettings, plan_execution};
+    use copa_plan::RobotCollision;
+
+    let view = view();
+    let settings = PipelineSettings::seeded(7);
+    let mut r = hammer_run(&view, &settings, "hammer the nail into the block");
+    let chosen = r.grasp.chosen;
+    let old = r.grasp.grasp.world_from_hand;
+    // The chosen candidate two metres away (out of reach), and the motion solved for it.
+    let far = nalgebra::Translation3::new(2.0, 0.0, 0.0) * old;
+    r.grasp.candidates[chosen].world_from_hand = far;
+    r.grasp = r.grasp.with_candidate(chosen).expect("in range");
+    r.motion = copa::closed_loop::motion_for_grasp(&r.motion, &old, &far);
+    let robot = RobotCollision::panda().expect("shipped Panda");
+    let exec = plan_execution(&view, &[], &r, &robot, None, &ExecutionSettings::default())
+        .unwrap_or_else(|e| panic!("execution planning failed: {e}"));
+    let used = exec.grasp_candidate.expect("planned here");
+    assert_ne!(used, chosen);
+    let g = exec.grasp.as_deref().expect("the grasp used");
+    assert_eq!(g.grasp, r.grasp.candidates[used]);
+    // The grasp configuration puts the hand at the candidate used.
+    let names: Vec<&str> = exec.configurations.iter().map(|c| c.0.as_str()).collect();
+    assert_eq!(names, ["pre-grasp", "grasp", "lift", "P1", "P2"]);
+    // P1..PN carry the object as the solved motion did: the object's pose at each step (hand
+    // pose times hand-from-object at the grasp) is the same for both grasps.
+    let steps = match exec.alternative {
+        None => &r.motion.steps,
+        Some(i) => &r.motion.alternatives[i],
+    };
+    for (solved, executed) in steps.iter().zip(&exec.steps) {
+        let a = solved.world_from_hand * far.inverse();
+        let b = executed.world_from_hand * g.grasp.world_from_hand.inverse();
+        assert!((a.to_homogeneous() - b.to_homogeneous()).abs().max() < 1e-9);
+    }
+}

@@ -243,6 +243,8 @@ def run_episode(
         t = time.perf_counter()
         execute(world, plan)
         outcome.timings["execute_grasp"] = time.perf_counter() - t
+        # The grasp executed (a fall-back candidate when the chosen one was out of reach).
+        grasp = getattr(plan, "grasp", None) or grasp
 
         # O1: observe again with the object in the hand, plan and execute the motion.
         t = time.perf_counter()
