@@ -22,7 +22,7 @@ use std::time::Instant;
 use copa_capture::Observation;
 use copa_capture::mcap_out::{FoxgloveWriteOptions, FoxgloveWriter};
 use copa_capture::plan::{JointTrajectory, Plan, Timing, TrajectoryPoint};
-use copa_constraints::{Gripper, PoseStep};
+use copa_constraints::Gripper;
 use copa_plan::{Checker, RobotCollision, ShapeSpec};
 use copa_robot::{Chain, IkSolver};
 use copa_vlm::{Blocking, Vlm};
@@ -30,8 +30,8 @@ use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::error::{PipelineError, Stage};
 use crate::execute::{
-    Execution, ExecutionSettings, Motion, attached_box, component, describe_status, join,
-    plan_execution, reach_steps, solve_pose, world_filtered,
+    Execution, ExecutionSettings, attached_box, component, finish, plan_execution, reach_steps,
+    solve_pose, world_filtered,
 };
 use crate::grasping::GraspOutcome;
 use crate::motion::MotionOutcome;
@@ -164,70 +164,6 @@ fn check_start(robot: &RobotCollision, start: &[f64]) -> Result<(), PipelineErro
         });
     }
     Ok(())
-}
-
-/// Plans a motion into each configuration in turn from `start` and joins them.
-#[allow(clippy::too_many_arguments)]
-fn finish(
-    robot: &RobotCollision,
-    link_from_tcp: &Isometry3<f64>,
-    start: Vec<f64>,
-    configurations: Vec<(String, Vec<f64>, Gripper)>,
-    checkers: &[&Checker],
-    holding: &[bool],
-    steps: Vec<PoseStep>,
-    alternative: Option<usize>,
-    ik_seconds: f64,
-    settings: &ExecutionSettings,
-) -> Result<Execution, PipelineError> {
-    let t_plan = Instant::now();
-    let mut motions = Vec::with_capacity(configurations.len());
-    let mut from = start.clone();
-    for (k, (name, q, _)) in configurations.iter().enumerate() {
-        let mut planner = settings.planner.clone();
-        planner.seed = settings.planner.seed.wrapping_add(k as u64);
-        let plan = copa_plan::plan(checkers[k], &from, std::slice::from_ref(q), &planner).map_err(
-            |e| PipelineError::NoPath {
-                pose: name.clone(),
-                detail: e.to_string(),
-            },
-        )?;
-        if plan.trajectory.is_none() {
-            return Err(PipelineError::NoPath {
-                pose: name.clone(),
-                detail: describe_status(&plan),
-            });
-        }
-        from.clone_from(q);
-        motions.push(Motion {
-            to: name.clone(),
-            holding: holding[k],
-            plan,
-        });
-    }
-    let plan_seconds = t_plan.elapsed().as_secs_f64();
-    let chain = robot.chain();
-    let trajectory = join(&motions, chain.joint_names());
-    let hand_path = trajectory
-        .positions
-        .iter()
-        .filter_map(|q| chain.fk_isometry(q).ok())
-        .map(|t| Point3::from((t * link_from_tcp).translation.vector))
-        .collect();
-    Ok(Execution {
-        joint_names: chain.joint_names().to_vec(),
-        start,
-        configurations,
-        motions,
-        trajectory,
-        hand_path,
-        steps,
-        alternative,
-        ik_seconds,
-        plan_seconds,
-        grasp_candidate: None,
-        grasp: None,
-    })
 }
 
 /// The checkers of the grasp: before the fingers close (the hand may touch the object) and

@@ -514,22 +514,51 @@ fn plan_execution_once(
     configurations.extend(found);
     let ik_seconds = t_ik.elapsed().as_secs_f64();
 
+    // The motion into the grasp still has the object in the world; the lift carries it.
+    let checkers: Vec<&Checker> = (0..configurations.len()).map(checker_for).collect();
+    let holding: Vec<bool> = (0..configurations.len()).map(|k| k > grasp_index).collect();
+    let mut exec = finish(
+        robot,
+        &link_from_tcp,
+        start,
+        configurations,
+        &checkers,
+        &holding,
+        steps,
+        turn,
+        ik_seconds,
+        settings,
+    )?;
+    exec.grasp_candidate = Some(run.grasp.chosen);
+    Ok(exec)
+}
+
+/// Plans a motion into each configuration in turn from `start` and joins them.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn finish(
+    robot: &RobotCollision,
+    link_from_tcp: &Isometry3<f64>,
+    start: Vec<f64>,
+    configurations: Vec<(String, Vec<f64>, Gripper)>,
+    checkers: &[&Checker],
+    holding: &[bool],
+    steps: Vec<PoseStep>,
+    alternative: Option<usize>,
+    ik_seconds: f64,
+    settings: &ExecutionSettings,
+) -> Result<Execution, PipelineError> {
     let t_plan = Instant::now();
     let mut motions = Vec::with_capacity(configurations.len());
     let mut from = start.clone();
     for (k, (name, q, _)) in configurations.iter().enumerate() {
-        // The motion into the grasp still has the object in the world; the lift carries it.
-        let holding = k > grasp_index;
-        let checker = checker_for(k);
         let mut planner = settings.planner.clone();
         planner.seed = settings.planner.seed.wrapping_add(k as u64);
-        let plan =
-            copa_plan::plan(checker, &from, std::slice::from_ref(q), &planner).map_err(|e| {
-                PipelineError::NoPath {
-                    pose: name.clone(),
-                    detail: e.to_string(),
-                }
-            })?;
+        let plan = copa_plan::plan(checkers[k], &from, std::slice::from_ref(q), &planner).map_err(
+            |e| PipelineError::NoPath {
+                pose: name.clone(),
+                detail: e.to_string(),
+            },
+        )?;
         if plan.trajectory.is_none() {
             return Err(PipelineError::NoPath {
                 pose: name.clone(),
@@ -539,12 +568,12 @@ fn plan_execution_once(
         from.clone_from(q);
         motions.push(Motion {
             to: name.clone(),
-            holding,
+            holding: holding[k],
             plan,
         });
     }
     let plan_seconds = t_plan.elapsed().as_secs_f64();
-
+    let chain = robot.chain();
     let trajectory = join(&motions, chain.joint_names());
     let hand_path = trajectory
         .positions
@@ -560,10 +589,10 @@ fn plan_execution_once(
         trajectory,
         hand_path,
         steps,
-        alternative: turn,
+        alternative,
         ik_seconds,
         plan_seconds,
-        grasp_candidate: Some(run.grasp.chosen),
+        grasp_candidate: None,
         grasp: None,
     })
 }
