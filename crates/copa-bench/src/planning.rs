@@ -11,11 +11,12 @@
 //!   `--problems N` takes the first N problems of every family; `--family F` keeps the families
 //!   whose name contains F.
 //! - Ours: `copa_plan::rrt_connect` on the shipped Panda (fitted spheres that contain Franka's
-//!   collision meshes), range 1 rad, 32 motion intervals per radian, seed `--seed` (default 1),
+//!   collision meshes), range 1 rad, resolution 32 per radian, seed `--seed` (default 1),
 //!   budget `--time-limit` seconds (default 1), then `copa_plan::simplify`. Motions are checked
-//!   with copa's swept test (each interval proven free, so the 1/64 rad re-check passes by
-//!   construction); `--sampled` checks samples only, as OMPL's discrete motion validator does.
-//!   Times are the measuring thread's CPU time.
+//!   with copa's swept test (every configuration of a motion proven free, by intervals halved
+//!   until each link and self pair is proven, so the 1/64 rad re-check passes by construction,
+//!   and so would OMPL's 32 per radian samples); `--sampled` checks samples at 32 per radian
+//!   only, as OMPL's discrete motion validator does. Times are the measuring thread's CPU time.
 //! - Problems whose start or goal copa's conservative model declares invalid are not planned;
 //!   they are counted as `goals_in_collision`, with their clearance to Franka's official
 //!   collision meshes when the shared data has them (a positive clearance means the official

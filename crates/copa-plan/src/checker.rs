@@ -11,6 +11,7 @@ use serde::Serialize;
 
 use crate::convert::{Pose32, parry_from_iso, parry_from_pose32, pose32_from_matrix};
 use crate::error::{PlanError, Result};
+use crate::kin::Kin;
 use crate::moveit::{AttachedObject, Scene};
 use crate::robot::RobotCollision;
 use crate::world::{SPHERE_PAD, World};
@@ -184,6 +185,29 @@ pub struct CheckScratch {
     q: Vec<f64>,
     /// Intervals `[t0, t1]` of a motion still to be proven free, with the parts to test.
     pending: Vec<(f64, f64, Parts)>,
+    /// Per geometry link, the shapes it can reach during the motion being tested.
+    near: Vec<Near>,
+}
+
+/// Most shapes kept in a [`Near`] list.
+const NEAR: usize = 16;
+
+/// The shapes (hierarchy-order indices) that a link's bound, grown by its sweep over a whole
+/// motion, touches at the motion's middle: every sphere of the link at any point of the motion,
+/// grown by the sweep of any interval of it, lies inside that grown bound, so the link's tests
+/// within the motion need no other shape. `count > NEAR` when there were too many to keep.
+#[derive(Debug, Clone, Copy)]
+struct Near {
+    count: usize,
+    shapes: [u32; NEAR],
+}
+
+impl Near {
+    /// The kept list, or `None` when it overflowed.
+    #[inline(always)]
+    fn list(&self) -> Option<&[u32]> {
+        (self.count <= NEAR).then(|| &self.shapes[..self.count])
+    }
 }
 
 /// How far (metres) each part may move over a whole motion, halved: sphere radii are grown by
@@ -227,6 +251,34 @@ impl Parts {
     }
 }
 
+/// Above this growth (metres) the motion test stops at a link's groups of spheres: a grown
+/// group that touches something leaves the part to be proven on the halves of the interval,
+/// where testing every fine sphere is more likely to pay off.
+const COARSE_ABOVE: f32 = 0.03;
+
+/// Moving joints whose world axes [`Checker::axes_at`] keeps.
+const AXES_AT: usize = 16;
+
+/// World directions and origins of the moving path joints at one configuration.
+#[derive(Debug, Clone, Copy)]
+struct AxesAt {
+    dir: [[f32; 3]; AXES_AT],
+    origin: [[f32; 3]; AXES_AT],
+}
+
+/// A revolute joint's unit axis and origin in the world frame, given its child's pose.
+#[inline(always)]
+fn axis_in_world(p: &Pose32, j: &JointAxis) -> ([f32; 3], [f32; 3]) {
+    (
+        [
+            p.r[0][0] * j.axis[0] + p.r[0][1] * j.axis[1] + p.r[0][2] * j.axis[2],
+            p.r[1][0] * j.axis[0] + p.r[1][1] * j.axis[1] + p.r[1][2] * j.axis[2],
+            p.r[2][0] * j.axis[0] + p.r[2][1] * j.axis[1] + p.r[2][2] * j.axis[2],
+        ],
+        p.t,
+    )
+}
+
 /// Intervals of a motion are split until the largest padding is below this (metres); a motion
 /// not proven free by then is refused.
 const MIN_PAD: f32 = 2e-5;
@@ -267,6 +319,8 @@ pub struct Checker {
     motion_check: MotionCheck,
     /// The moving joints of the chain's path, for the configuration-dependent growth.
     axes: Vec<JointAxis>,
+    /// Forward kinematics straight into f32 poses (`None` for a chain it cannot follow).
+    kin: Option<Kin>,
 }
 
 /// A moving joint of the chain's path as the growth bound needs it.
@@ -311,7 +365,9 @@ impl Checker {
             sweep_ok: false,
             motion_check: MotionCheck::Swept,
             axes: Vec::new(),
+            kin: None,
         };
+        me.kin = Kin::new(me.robot.robot(), me.robot.chain());
         me.refresh();
         me
     }
@@ -653,6 +709,13 @@ impl Checker {
         f: impl FnOnce(&[Pose32]) -> R,
     ) -> R {
         let n = self.robot.chain().link_names().len();
+        if let Some(kin) = self.kin.as_ref().filter(|_| q.len() == self.dof()) {
+            if poses.len() < n {
+                poses.resize(n, Pose32::IDENTITY);
+            }
+            kin.poses(q, &mut poses[..n]);
+            return f(&poses[..n]);
+        }
         if chain.len() < n {
             chain.resize(n, IsometryMatrix3::identity());
         }
@@ -685,6 +748,23 @@ impl Checker {
         loose: f32,
         tight: impl FnOnce() -> f32,
     ) -> Option<u32> {
+        self.link_world_upto(i, pose, loose, tight, f32::INFINITY, None)
+    }
+
+    /// [`Checker::link_world_tight`] that stops at the groups when the growth exceeds
+    /// `coarse_above` (a group that touches a shape counts as a contact of its object, so the
+    /// answer is still conservative), among the shapes `near` when given (a superset of those
+    /// the grown bound can touch) instead of the whole world.
+    #[inline]
+    fn link_world_upto(
+        &self,
+        i: usize,
+        pose: &Pose32,
+        loose: f32,
+        tight: impl FnOnce() -> f32,
+        coarse_above: f32,
+        near: Option<&[u32]>,
+    ) -> Option<u32> {
         let pad = loose;
         const MAX: usize = 16;
         let l = &self.robot.links[i];
@@ -693,16 +773,37 @@ impl Checker {
         // One traversal for the link's bounding sphere; the groups and fine spheres are then
         // tested against the shapes it touches only (each lies inside the bound).
         let mut cands = [0u32; MAX];
-        let n = self
-            .world
-            .collect(place(pose, &l.bound), l.bound[3] + pad, skip_fn, &mut cands);
+        let bc = place(pose, &l.bound);
+        let mut n = match near {
+            Some(list) => self.world.filter(list, bc, l.bound[3] + pad, &mut cands),
+            None => self
+                .world
+                .collect(bc, l.bound[3] + pad, skip_fn, &mut cands),
+        };
         if n == 0 {
             return None;
         }
-        let pad = if n == 0 { pad } else { tight().min(pad) };
+        let tight = tight();
+        let pad = if tight < pad {
+            if n <= MAX {
+                // The bound grown by the tighter growth only.
+                let mut kept = [0u32; MAX];
+                n = self
+                    .world
+                    .filter(&cands[..n], bc, l.bound[3] + tight, &mut kept);
+                if n == 0 {
+                    return None;
+                }
+                cands = kept;
+            }
+            tight
+        } else {
+            pad
+        };
         if n > MAX {
             return self.link_world_deep(i, pose, pad);
         }
+        let coarse = pad > coarse_above;
         let mut sub = [0u32; MAX];
         for c in &l.clusters {
             let m = self.world.filter(
@@ -713,6 +814,9 @@ impl Checker {
             );
             if m == 0 {
                 continue;
+            }
+            if coarse {
+                return Some(self.world.object_of(sub[0]));
             }
             for s in &l.fine[c.start as usize..c.end as usize] {
                 if let Some(o) = self.world.hit_among(&sub[..m], place(pose, s), s[3] + pad) {
@@ -763,6 +867,21 @@ impl Checker {
         loose: f32,
         tight: impl FnOnce() -> f32,
     ) -> bool {
+        self.links_touch_upto(i, j, poses, loose, tight, f32::INFINITY)
+    }
+
+    /// [`Checker::links_touch_tight`] that stops at the groups when the growth exceeds
+    /// `coarse_above` (touching groups count as a contact).
+    #[inline]
+    fn links_touch_upto(
+        &self,
+        i: usize,
+        j: usize,
+        poses: &[Pose32],
+        loose: f32,
+        tight: impl FnOnce() -> f32,
+        coarse_above: f32,
+    ) -> bool {
         let (a, b) = (&self.robot.links[i], &self.robot.links[j]);
         let (pa, pb) = (&poses[a.chain_link], &poses[b.chain_link]);
         let bb = place(pb, &b.bound);
@@ -770,6 +889,10 @@ impl Checker {
             return false;
         }
         let pad = tight().min(loose);
+        if pad < loose && !spheres_touch(place(pa, &a.bound), a.bound[3], bb, b.bound[3] + pad) {
+            return false;
+        }
+        let coarse = pad > coarse_above;
         const GROUPS: usize = 32;
         const PER_GROUP: usize = 48;
         if b.clusters.len() > GROUPS
@@ -804,6 +927,9 @@ impl Checker {
                 if near & (1 << k) == 0 || !spheres_touch(cac, ca.bound[3], cbc, cb.bound[3] + pad)
                 {
                     continue;
+                }
+                if coarse {
+                    return true;
                 }
                 let fine_b = &b.fine[cb.start as usize..cb.end as usize];
                 let mut placed = false;
@@ -1199,21 +1325,28 @@ impl Checker {
         }
     }
 
-    /// Whether the straight joint-space motion from `a` to `b` is valid at the checker's
-    /// resolution ([`DEFAULT_RESOLUTION`] unless set): proven free along its whole length, not
-    /// only at samples.
+    /// Whether the straight joint-space motion from `a` to `b` is valid: proven free along its
+    /// whole length, not only at samples (so it passes a sampled check at any resolution, the
+    /// checker's included).
     ///
-    /// The motion is cut into `ceil(|b - a| * resolution)` equal intervals. Each interval is
-    /// tested once, at its middle, with every sphere grown by the farthest its centre can move
-    /// within the interval (from the joint-space step and bounds on each link's distance from
-    /// each joint axis; self pairs by their relative motion), so a free middle proves the whole
-    /// interval free. An interval whose grown test fails is refused when its middle itself is in
-    /// collision and halved otherwise, until the growth is below 20 um (then refused). `b` is
-    /// tested first and the intervals in bisection order (the middle of the motion first),
-    /// stopping at the first collision. Every configuration on an accepted motion passes
-    /// [`Checker::is_valid`], so checks at any finer resolution pass too. For robots without
-    /// such bounds (an unlimited prismatic joint) it falls back to
-    /// [`Checker::motion_valid_sampled`].
+    /// An interval of the motion is tested once, at its middle, with every sphere grown by the
+    /// farthest its centre can move within the interval (from the joint-space step and bounds on
+    /// each link's distance from each joint axis; self pairs by their relative motion), so a free
+    /// grown middle proves the whole interval free. `b` is tested first; then the whole motion is
+    /// one interval, halved breadth first (so the motion is visited in bisection order), and each
+    /// part (a link against the world, or a self pair) is dropped from an interval's halves once
+    /// it is proven free over the interval: parts far from everything are proven by a few
+    /// configurations, parts near a shape by as many as their clearance needs. A part that is in
+    /// collision at a middle refuses the motion at once, and one still unproven when the growth
+    /// is below 20 um is refused too. Before the halving, the shapes each link's bound can reach
+    /// anywhere on the motion are collected once; every later test of that link looks at those
+    /// only. While the growth exceeds 3 cm a link's test stops at its groups of spheres (a group
+    /// that touches a shape leaves the part to the halves). With attached objects, or more than
+    /// 64 links or self pairs, the motion is cut into `ceil(|b - a| * resolution)` equal
+    /// intervals instead, split further where needed. Every configuration on an accepted motion
+    /// passes [`Checker::is_valid`]. For robots without such bounds (an unlimited prismatic
+    /// joint) it falls back to [`Checker::motion_valid_sampled`] at the resolution
+    /// ([`DEFAULT_RESOLUTION`] unless set).
     #[must_use]
     pub fn motion_valid(&self, a: &[f64], b: &[f64]) -> bool {
         self.motion_valid_at(a, b, self.resolution)
@@ -1242,6 +1375,20 @@ impl Checker {
         if !self.motion_is_proven() {
             return self.motion_valid_sampled_with(a, b, samples_per_radian, scratch);
         }
+        self.motion_swept(a, b, samples_per_radian, scratch, true)
+    }
+
+    /// The swept test of [`Checker::motion_valid_with`]; `halving` chooses intervals halved
+    /// from the whole motion down (used whenever every part fits a [`Parts`] set and nothing is
+    /// attached) over the uniform intervals of the resolution, split further where needed.
+    fn motion_swept(
+        &self,
+        a: &[f64],
+        b: &[f64],
+        samples_per_radian: f64,
+        scratch: &mut CheckScratch,
+        halving: bool,
+    ) -> bool {
         let dof = self.dof();
         if a.len() != dof
             || b.len() != dof
@@ -1261,6 +1408,7 @@ impl Checker {
             pads,
             q,
             pending,
+            near,
         } = scratch;
         self.motion_pads(a, b, pads);
         q.resize(dof, 0.0);
@@ -1269,9 +1417,48 @@ impl Checker {
             links: u64::MAX,
             pairs: u64::MAX,
         };
+        let lerp = |q: &mut Vec<f64>, t: f64| {
+            for d in 0..dof {
+                q[d] = a[d] + (b[d] - a[d]) * t;
+            }
+        };
         // The end first, without growth (where a step most often fails).
         if self.poses_in(b, chain, poses, |p| self.free_grown(p, pads, 0.0, all)) != Some(true) {
             return false;
+        }
+        if halving
+            && self.attached.is_empty()
+            && self.robot.links.len() <= 64
+            && self.self_pairs.len() <= 64
+        {
+            // Intervals halved from the whole motion down, breadth first (the motion is visited
+            // in bisection order), each with the parts not yet proven free over it.
+            pending.push((0.0, 1.0, all));
+            let mut head = 0;
+            while let Some(&(t0, t1, on)) = pending.get(head) {
+                head += 1;
+                let tm = 0.5 * (t0 + t1);
+                let w = (t1 - t0) as f32;
+                lerp(q, tm);
+                let outcome = self.poses_in(q, chain, poses, |p| {
+                    if head == 1 {
+                        self.near_shapes(p, pads, near);
+                    }
+                    self.prove_parts(p, pads, w, on, near)
+                });
+                match outcome {
+                    None => return false,
+                    Some(left) if left.links == 0 && left.pairs == 0 => {}
+                    Some(left) => {
+                        if pads.max * w <= MIN_PAD {
+                            return false;
+                        }
+                        pending.push((t0, tm, left));
+                        pending.push((tm, t1, left));
+                    }
+                }
+            }
+            return true;
         }
         // Ranges `lo..hi` of the n intervals, breadth first (so the motion is visited in
         // bisection order), with the parts that may touch something within them: a range's
@@ -1280,11 +1467,6 @@ impl Checker {
         let mut ranges = std::collections::VecDeque::new();
         ranges.push_back((0usize, n, all));
         let nf = n as f64;
-        let lerp = |q: &mut Vec<f64>, t: f64| {
-            for d in 0..dof {
-                q[d] = a[d] + (b[d] - a[d]) * t;
-            }
-        };
         while let Some((lo, hi, on)) = ranges.pop_front() {
             let (t0, t1) = (lo as f64 / nf, hi as f64 / nf);
             let w = (t1 - t0) as f32;
@@ -1339,6 +1521,110 @@ impl Checker {
             }
         }
         true
+    }
+
+    /// Fills `near` for the motion whose middle has poses `poses` (see [`Near`]).
+    fn near_shapes(&self, poses: &[Pose32], pads: &Pads, near: &mut Vec<Near>) {
+        near.clear();
+        for (i, l) in self.robot.links.iter().enumerate() {
+            let skip = &self.link_skip[i];
+            let skip_fn = |o: u32| !skip.is_empty() && skip.binary_search(&o).is_ok();
+            let mut n = Near {
+                count: 0,
+                shapes: [0; NEAR],
+            };
+            let grow = pads.link.get(i).copied().unwrap_or(f32::INFINITY);
+            n.count = if grow.is_finite() {
+                self.world.collect(
+                    place(&poses[l.chain_link], &l.bound),
+                    l.bound[3] + grow,
+                    skip_fn,
+                    &mut n.shapes,
+                )
+            } else {
+                NEAR + 1
+            };
+            near.push(n);
+        }
+    }
+
+    /// Tests the parts `on` (at most 64 links and 64 pairs, no attached objects) at the middle
+    /// of an interval of width `w` whose poses are `poses`: `None` when one of them is in
+    /// collision there, else the parts not proven free over the whole interval (their spheres,
+    /// grown by how far they move within it, touch something).
+    fn prove_parts(
+        &self,
+        poses: &[Pose32],
+        pads: &Pads,
+        w: f32,
+        on: Parts,
+        near: &[Near],
+    ) -> Option<Parts> {
+        let tight_ok = pads.tail.len() == self.axes.len() * self.robot.links.len();
+        let coarse_above = COARSE_ABOVE;
+        let ax = std::cell::OnceCell::new();
+        let ax = || ax.get_or_init(|| self.axes_at(poses));
+        let mut left = Parts { links: 0, pairs: 0 };
+        for (i, l) in self.robot.links.iter().enumerate() {
+            if self.is_static[i] || !on.link(i) {
+                continue;
+            }
+            let pose = &poses[l.chain_link];
+            let loose = pads.link.get(i).map_or(f32::INFINITY, |p| p * w);
+            let list = near.get(i).and_then(Near::list);
+            let hit = if tight_ok {
+                self.link_world_upto(
+                    i,
+                    pose,
+                    loose,
+                    || self.tight_pad_at(i, poses, pads, w, 0, ax()),
+                    coarse_above,
+                    list,
+                )
+            } else {
+                self.link_world_upto(i, pose, loose, || loose, coarse_above, list)
+            };
+            if hit.is_some() {
+                if self
+                    .link_world_upto(i, pose, 0.0, || 0.0, f32::INFINITY, list)
+                    .is_some()
+                {
+                    return None;
+                }
+                left.links |= 1 << i;
+            }
+        }
+        for (k, &(i, j)) in self.self_pairs.iter().enumerate() {
+            if !on.pair(k) {
+                continue;
+            }
+            let (i, j) = (i as usize, j as usize);
+            let loose = pads.pair.get(k).map_or(f32::INFINITY, |p| p * w);
+            let hit = if tight_ok {
+                let (ci, cj) = (
+                    self.robot.links[i].chain_link,
+                    self.robot.links[j].chain_link,
+                );
+                let (up, down) = if ci <= cj { (ci, j) } else { (cj, i) };
+                self.links_touch_upto(
+                    i,
+                    j,
+                    poses,
+                    loose,
+                    || self.tight_pad_at(down, poses, pads, w, up, ax()),
+                    coarse_above,
+                )
+            } else {
+                self.links_touch_upto(i, j, poses, loose, || loose, coarse_above)
+            };
+            if hit {
+                if self.links_touch(i, j, poses, 0.0) {
+                    return None;
+                }
+                left.pairs |= 1 << k;
+            }
+        }
+        Some(left)
     }
 
     /// Whether `on` holds no part to test (attached objects are always tested).
@@ -1455,6 +1741,36 @@ impl Checker {
     /// [`Checker::tight_pad`] counting only the path joints from position `from` on: the growth
     /// of link `i` relative to chain link `from`.
     fn tight_pad_from(&self, i: usize, poses: &[Pose32], pads: &Pads, w: f32, from: usize) -> f32 {
+        self.tight_pad_at(i, poses, pads, w, from, &self.axes_at(poses))
+    }
+
+    /// The moving path joints' axes in the world frame at chain-link poses `poses` (the first
+    /// [`AXES_AT`]).
+    #[inline]
+    fn axes_at(&self, poses: &[Pose32]) -> AxesAt {
+        let mut out = AxesAt {
+            dir: [[0.0; 3]; AXES_AT],
+            origin: [[0.0; 3]; AXES_AT],
+        };
+        for (k, j) in self.axes.iter().enumerate().take(AXES_AT) {
+            if j.revolute {
+                (out.dir[k], out.origin[k]) = axis_in_world(&poses[j.path + 1], j);
+            }
+        }
+        out
+    }
+
+    /// [`Checker::tight_pad_from`] with the axes of [`Checker::axes_at`] for these poses.
+    #[inline]
+    fn tight_pad_at(
+        &self,
+        i: usize,
+        poses: &[Pose32],
+        pads: &Pads,
+        w: f32,
+        from: usize,
+        ax: &AxesAt,
+    ) -> f32 {
         let l = &self.robot.links[i];
         let c = place(&poses[l.chain_link], &l.bound);
         let na = self.axes.len();
@@ -1469,13 +1785,12 @@ impl Checker {
                 continue;
             }
             let here = if j.revolute {
-                let p = &poses[j.path + 1];
-                let a = [
-                    p.r[0][0] * j.axis[0] + p.r[0][1] * j.axis[1] + p.r[0][2] * j.axis[2],
-                    p.r[1][0] * j.axis[0] + p.r[1][1] * j.axis[1] + p.r[1][2] * j.axis[2],
-                    p.r[2][0] * j.axis[0] + p.r[2][1] * j.axis[1] + p.r[2][2] * j.axis[2],
-                ];
-                let v = [c[0] - p.t[0], c[1] - p.t[1], c[2] - p.t[2]];
+                let (a, o) = if k < AXES_AT {
+                    (ax.dir[k], ax.origin[k])
+                } else {
+                    axis_in_world(&poses[j.path + 1], j)
+                };
+                let v = [c[0] - o[0], c[1] - o[1], c[2] - o[2]];
                 let along = v[0] * a[0] + v[1] * a[1] + v[2] * a[2];
                 let d2 = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2] - along * along).max(0.0);
                 e * (d2.sqrt() * (1.0 + 1e-5) + 1e-6 + l.spread + w * tail[k])
@@ -1582,6 +1897,83 @@ mod tests {
 
     fn lerp(a: &[f64], b: &[f64], t: f64) -> Vec<f64> {
         a.iter().zip(b).map(|(x, y)| x + (y - x) * t).collect()
+    }
+
+    /// Boxes, a sphere, a cylinder and a capsule around the arm's reach.
+    fn cluttered() -> World {
+        use nalgebra::{Isometry3, Point3, Vector3};
+        let mut w = World::new();
+        let boxes = [
+            ("table", [0.5, 0.0, -0.05], [0.4, 0.6, 0.05]),
+            ("shelf", [0.55, 0.0, 0.45], [0.2, 0.4, 0.01]),
+            ("wall", [0.0, -0.55, 0.5], [0.6, 0.02, 0.5]),
+            ("post", [-0.35, 0.35, 0.4], [0.03, 0.03, 0.4]),
+        ];
+        for (id, c, h) in boxes {
+            w.add_box(
+                id,
+                &Isometry3::translation(c[0], c[1], c[2]),
+                Vector3::new(h[0], h[1], h[2]),
+            )
+            .expect("box");
+        }
+        w.add_sphere("ball", Point3::new(0.3, 0.4, 0.6), 0.08)
+            .expect("sphere");
+        w.add_cylinder("can", &Isometry3::translation(0.45, -0.25, 0.1), 0.04, 0.1)
+            .expect("cylinder");
+        w.add_capsule(
+            "bar",
+            &Isometry3::new(Vector3::new(0.2, 0.0, 0.9), Vector3::new(1.2, 0.0, 0.0)),
+            0.02,
+            0.3,
+        )
+        .expect("capsule");
+        w
+    }
+
+    #[test]
+    fn halved_motion_tests_agree_with_uniform_intervals_and_hold_between_samples() {
+        let c = Checker::new(cluttered(), RobotCollision::panda().expect("panda"));
+        assert!(c.motion_is_proven());
+        let chain = c.robot.chain().clone();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(17);
+        let mut scratch = CheckScratch::default();
+        let (mut agree, mut accepted, mut refused, mut total) = (0, 0, 0, 0);
+        while total < 400 {
+            let a: Vec<f64> = chain
+                .lower()
+                .iter()
+                .zip(chain.upper())
+                .map(|(l, u)| l + rng.random::<f64>() * (u - l))
+                .collect();
+            if !c.is_valid(&a) {
+                continue;
+            }
+            total += 1;
+            let size = 0.05 + 1.2 * rng.random::<f64>();
+            let b: Vec<f64> = a
+                .iter()
+                .zip(chain.lower().iter().zip(chain.upper()))
+                .map(|(x, (l, u))| (x + size * (rng.random::<f64>() - 0.5)).clamp(*l, *u))
+                .collect();
+            let halved = c.motion_swept(&a, &b, 32.0, &mut scratch, true);
+            let uniform = c.motion_swept(&a, &b, 32.0, &mut scratch, false);
+            agree += usize::from(halved == uniform);
+            if halved {
+                accepted += 1;
+                // Proven motions pass a much finer sampled check.
+                assert!(
+                    c.motion_valid_sampled_with(&a, &b, 1024.0, &mut scratch),
+                    "{a:?} -> {b:?} accepted with a contact between samples"
+                );
+            } else {
+                refused += 1;
+            }
+        }
+        // Both answers occur, and the two ways of cutting the motion almost always agree (they
+        // may differ only where a motion grazes a shape within the smallest growth).
+        assert!(accepted > 50 && refused > 50, "{accepted} / {refused}");
+        assert!(agree * 100 >= total * 98, "{agree} of {total}");
     }
 
     #[test]

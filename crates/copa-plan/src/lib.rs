@@ -10,8 +10,8 @@
 //!   [`Checker::is_valid`] (fast, conservative, allocation-free, thread-safe),
 //!   [`Checker::check`] (names the links and objects in contact) and
 //!   [`Checker::motion_valid`] (straight joint motions proven free along their whole length:
-//!   32 intervals per radian by default, each tested at its middle with the spheres grown by
-//!   how far they can move within it; see "Continuous motion checks" below).
+//!   intervals tested at their middles with the spheres grown by how far they can move within
+//!   them, halved where a part is not yet proven; see "Continuous motion checks" below).
 //! - [`rrt_connect`], [`simplify`], [`time_parameterize`], [`validate_path`] and [`plan`], which
 //!   does them all and never returns a trajectory that fails the final check at 64 samples per
 //!   radian.
@@ -38,14 +38,22 @@
 //! from joint `j`'s axis. Those distances are bounded once per link and joint, whatever the
 //! configuration (by the lengths between consecutive joint origins, fixed in one body each, plus
 //! the distance from the last joint to the farthest sphere centre). [`Checker::motion_valid`]
-//! cuts a motion into intervals and tests each at its middle with every sphere grown by half the
-//! interval's worth of that bound (for a link near an obstacle the bound is tightened with its
-//! actual distances from the joint axes at the middle; for self pairs only the joints between
-//! the two links count). A free grown test proves the whole interval free; an interval that is
-//! free only without growth is halved until the growth is below 20 um. So a returned path
-//! passes [`validate_path`] at any resolution, and [`plan`] never has to re-plan.
-//! [`MotionCheck::Sampled`] keeps the plain sampled test (faster, but contacts between samples
-//! go unseen).
+//! tests an interval of a motion at its middle with every sphere grown by half the interval's
+//! worth of that bound (for a link near an obstacle the bound is tightened with its actual
+//! distances from the joint axes at the middle; for self pairs only the joints between the two
+//! links count). A free grown test proves the whole interval free. The whole motion is the first
+//! interval; intervals are halved, breadth first, and each part (a link against the world, or a
+//! self pair) is dropped from the halves of an interval over which it is proven free, so a
+//! motion far from every obstacle is proven by a handful of configurations and one that passes
+//! near a shape by as many as its clearance needs; a part still unproven when the growth is
+//! below 20 um refuses the motion. So a returned path passes [`validate_path`] at any
+//! resolution, and [`plan`] never has to re-plan. (With attached objects the motion is first cut
+//! into the resolution's equal intervals, 32 per radian by default, then halved where needed.)
+//! [`MotionCheck::Sampled`] keeps the plain sampled test at the resolution (contacts between
+//! samples go unseen).
+//!
+//! Forward kinematics for these tests is formed in f64 and rounded once to f32 (the poses match
+//! copa-robot's chain to f32 rounding).
 //!
 //! ## Example
 //! ```
@@ -69,6 +77,7 @@
 mod checker;
 mod convert;
 mod error;
+mod kin;
 pub mod moveit;
 mod robot;
 mod rrt;

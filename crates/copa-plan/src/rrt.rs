@@ -271,9 +271,10 @@ impl PlanReport {
 struct Tree {
     dof: usize,
     q: Vec<f64>,
-    /// The nodes again in f32, [`LANES`] values each (zero padded), for the nearest-neighbour
-    /// scan; empty when the chain has more joints than that.
-    q32: Vec<f32>,
+    /// The nodes again in f32 for the nearest-neighbour scan, in blocks of [`LANES`] nodes
+    /// stored joint by joint (`block[joint][node]`, joints beyond the chain's zero, nodes not
+    /// yet added infinitely far); empty when the chain has more joints than [`LANES`].
+    q32: Vec<[[f32; LANES]; LANES]>,
     parent: Vec<u32>,
     /// For goal trees, which goal each root is.
     root_goal: Vec<u32>,
@@ -287,7 +288,7 @@ impl Tree {
         Self {
             dof,
             q: Vec::with_capacity(dof * 256),
-            q32: Vec::with_capacity(if dof <= LANES { LANES * 256 } else { 0 }),
+            q32: Vec::with_capacity(if dof <= LANES { 256 / LANES } else { 0 }),
             parent: Vec::with_capacity(256),
             root_goal: Vec::new(),
         }
@@ -301,17 +302,25 @@ impl Tree {
     fn push(&mut self, q: &[f64], parent: u32) -> usize {
         self.q.extend_from_slice(q);
         if self.dof <= LANES {
-            let mut row = [0.0f32; LANES];
-            for (r, x) in row.iter_mut().zip(q) {
-                *r = *x as f32;
+            let k = self.parent.len() % LANES;
+            if k == 0 {
+                let mut block = [[0.0f32; LANES]; LANES];
+                for row in &mut block[..self.dof] {
+                    *row = [f32::INFINITY; LANES];
+                }
+                self.q32.push(block);
             }
-            self.q32.extend_from_slice(&row);
+            if let Some(block) = self.q32.last_mut() {
+                for (row, x) in block.iter_mut().zip(q) {
+                    row[k] = *x as f32;
+                }
+            }
         }
         self.parent.push(parent);
         self.parent.len() - 1
     }
-    /// The node closest to `x` (the first of equals): a linear scan over the f32 copies, which
-    /// the compiler vectorises, or over the f64 nodes for long chains.
+    /// The node closest to `x` (the first of equals): a linear scan over the f32 copies, eight
+    /// nodes at a time (which the compiler vectorises), or over the f64 nodes for long chains.
     fn nearest(&self, x: &[f64]) -> usize {
         let mut best = 0;
         if self.dof <= LANES {
@@ -320,16 +329,28 @@ impl Tree {
                 *r = *v as f32;
             }
             let mut best_d = f32::INFINITY;
-            for (i, n) in self.q32.chunks_exact(LANES).enumerate() {
-                let mut e = [0.0f32; LANES];
-                for k in 0..LANES {
-                    let d = n[k] - t[k];
-                    e[k] = d * d;
+            for (b, block) in self.q32.iter().enumerate() {
+                let mut e = [[0.0f32; LANES]; LANES];
+                for ((er, row), tv) in e.iter_mut().zip(block).zip(&t) {
+                    for (ev, nv) in er.iter_mut().zip(row) {
+                        let d = nv - tv;
+                        *ev = d * d;
+                    }
                 }
-                let d = (e[0] + e[4]) + (e[1] + e[5]) + ((e[2] + e[6]) + (e[3] + e[7]));
-                if d < best_d {
-                    best_d = d;
-                    best = i;
+                let mut dist = [0.0f32; LANES];
+                for (k, dv) in dist.iter_mut().enumerate() {
+                    *dv = (e[0][k] + e[4][k])
+                        + (e[1][k] + e[5][k])
+                        + ((e[2][k] + e[6][k]) + (e[3][k] + e[7][k]));
+                }
+                let least = dist.iter().fold(f32::INFINITY, |m, &d| m.min(d));
+                if least < best_d {
+                    for (k, &d) in dist.iter().enumerate() {
+                        if d < best_d {
+                            best_d = d;
+                            best = b * LANES + k;
+                        }
+                    }
                 }
             }
             return best;
@@ -706,6 +727,7 @@ pub fn rrt_connect(
             });
         }
     }
+
     let deadline = started + settings.max_time;
     let stop = AtomicUsize::new(usize::MAX);
     let results: Vec<SearchResult> = if settings.threads == 1 {
@@ -760,6 +782,7 @@ pub fn rrt_connect(
                 .collect()
         })
     };
+
     let winner = results.iter().position(|r| r.path.is_some());
     let elapsed = started.elapsed();
     if let Some(k) = winner {

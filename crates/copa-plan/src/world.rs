@@ -848,6 +848,12 @@ impl World {
         best.map(|(d, i)| (d, self.ids[i as usize].as_str()))
     }
 
+    /// The object of the shape at hierarchy-order index `i`.
+    #[inline]
+    pub(crate) fn object_of(&self, i: u32) -> u32 {
+        self.sorted[i as usize].object
+    }
+
     /// The id of object `index`.
     pub(crate) fn id(&self, index: u32) -> &str {
         &self.ids[index as usize]

@@ -1,0 +1,252 @@
+//! Forward kinematics of the planned chain straight into the f32 poses of the hot loop.
+//!
+//! The products are formed in f64 (as [`copa_robot::Chain::link_poses_into`] does) and only the
+//! results are rounded to f32, so the poses equal the chain's to f32 rounding; a joint about its
+//! own z axis (every joint of the Panda) turns two columns only.
+
+use copa_robot::{Chain, JointKind, Robot};
+
+use crate::convert::Pose32;
+
+/// How one joint of the chain's path moves its child.
+#[derive(Debug, Clone, Copy)]
+enum Motion {
+    Fixed,
+    /// About the joint frame's z axis.
+    RotZ,
+    /// About a unit axis of the joint frame.
+    Rot([f64; 3]),
+    /// Along a unit axis of the joint frame.
+    Slide([f64; 3]),
+}
+
+/// One joint of the path: its origin in the parent link and its motion.
+#[derive(Debug, Clone, Copy)]
+struct Step {
+    r: [[f64; 3]; 3],
+    t: [f64; 3],
+    motion: Motion,
+    var: usize,
+    mult: f64,
+    offset: f64,
+}
+
+/// The chain's forward kinematics as a list of steps (chain link `k + 1` is the child of step
+/// `k`; chain link 0, the base, is the identity).
+#[derive(Debug, Clone)]
+pub(crate) struct Kin {
+    steps: Vec<Step>,
+    dof: usize,
+}
+
+/// A rigid transform in f64, row-major rotation.
+#[derive(Clone, Copy)]
+struct Frame {
+    r: [[f64; 3]; 3],
+    t: [f64; 3],
+}
+
+impl Frame {
+    const IDENTITY: Self = Self {
+        r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        t: [0.0; 3],
+    };
+
+    /// `self * (r, t)`.
+    #[inline(always)]
+    fn then(&self, r: &[[f64; 3]; 3], t: &[f64; 3]) -> Self {
+        let mut out = Self::IDENTITY;
+        for ((row, ot), (a, st)) in out
+            .r
+            .iter_mut()
+            .zip(&mut out.t)
+            .zip(self.r.iter().zip(&self.t))
+        {
+            for (j, x) in row.iter_mut().enumerate() {
+                *x = a[0] * r[0][j] + a[1] * r[1][j] + a[2] * r[2][j];
+            }
+            *ot = a[0] * t[0] + a[1] * t[1] + a[2] * t[2] + st;
+        }
+        out
+    }
+
+    #[inline(always)]
+    fn to32(&self) -> Pose32 {
+        let r = &self.r;
+        Pose32 {
+            r: [
+                [r[0][0] as f32, r[0][1] as f32, r[0][2] as f32],
+                [r[1][0] as f32, r[1][1] as f32, r[1][2] as f32],
+                [r[2][0] as f32, r[2][1] as f32, r[2][2] as f32],
+            ],
+            t: [self.t[0] as f32, self.t[1] as f32, self.t[2] as f32],
+        }
+    }
+}
+
+impl Kin {
+    /// The steps of `chain` (base to tip) from the robot's joints; `None` when the path does
+    /// not match the chain's links.
+    pub(crate) fn new(robot: &Robot, chain: &Chain) -> Option<Self> {
+        let base = robot.link_index(chain.base()).ok()?;
+        let tip = robot.link_index(chain.tip()).ok()?;
+        let path = robot.path(base, tip).ok()?;
+        if path.len() + 1 != chain.link_names().len() {
+            return None;
+        }
+        let vars = chain.joint_indices();
+        let mut steps = Vec::with_capacity(path.len());
+        for &j in &path {
+            let joint = &robot.joints()[j];
+            let m = joint.parent_from_joint.rotation.to_rotation_matrix();
+            let m = m.matrix();
+            let tr = joint.parent_from_joint.translation.vector;
+            let a = [joint.axis.x, joint.axis.y, joint.axis.z];
+            let motion = match joint.kind {
+                JointKind::Fixed => Motion::Fixed,
+                JointKind::Prismatic => Motion::Slide(a),
+                _ if a == [0.0, 0.0, 1.0] => Motion::RotZ,
+                _ => Motion::Rot(a),
+            };
+            let (var, mult, offset) = if joint.is_moving() {
+                match joint.mimic {
+                    Some(mm) => (
+                        vars.iter().position(|&v| v == mm.target)?,
+                        mm.multiplier,
+                        mm.offset,
+                    ),
+                    None => (vars.iter().position(|&v| v == j)?, 1.0, 0.0),
+                }
+            } else {
+                (0, 0.0, 0.0)
+            };
+            steps.push(Step {
+                r: [
+                    [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+                    [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+                    [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+                ],
+                t: [tr.x, tr.y, tr.z],
+                motion,
+                var,
+                mult,
+                offset,
+            });
+        }
+        Some(Self {
+            steps,
+            dof: chain.dof(),
+        })
+    }
+
+    /// Number of chain links (poses written by [`Kin::poses`]).
+    #[cfg(test)]
+    pub(crate) fn links(&self) -> usize {
+        self.steps.len() + 1
+    }
+
+    /// The pose of every chain link at `q` (which must have the chain's length) into `out`
+    /// (at least [`Kin::links`] long).
+    #[inline]
+    pub(crate) fn poses(&self, q: &[f64], out: &mut [Pose32]) {
+        debug_assert_eq!(q.len(), self.dof);
+        debug_assert!(out.len() > self.steps.len());
+        // Every sine first: they are independent of each other and of the products, so their
+        // polynomials overlap.
+        const MAX: usize = 16;
+        let mut sc = [(0.0f64, 1.0f64); MAX];
+        let short = self.steps.len() <= MAX;
+        if short {
+            for (slot, s) in sc.iter_mut().zip(&self.steps) {
+                if matches!(s.motion, Motion::RotZ | Motion::Rot(_)) {
+                    *slot = copa_robot::sin_cos(s.mult * q[s.var] + s.offset);
+                }
+            }
+        }
+        let mut f = Frame::IDENTITY;
+        out[0] = Pose32::IDENTITY;
+        for (k, (s, slot)) in self.steps.iter().zip(&mut out[1..]).enumerate() {
+            f = f.then(&s.r, &s.t);
+            let v = s.mult * q[s.var] + s.offset;
+            let trig = || {
+                if short { sc[k] } else { copa_robot::sin_cos(v) }
+            };
+            match s.motion {
+                Motion::Fixed => {}
+                Motion::RotZ => {
+                    let (sn, cs) = trig();
+                    for row in &mut f.r {
+                        let (x, y) = (row[0], row[1]);
+                        row[0] = cs * x + sn * y;
+                        row[1] = cs * y - sn * x;
+                    }
+                }
+                Motion::Rot(a) => {
+                    let (sn, cs) = trig();
+                    let k = 1.0 - cs;
+                    let r = [
+                        [
+                            cs + k * a[0] * a[0],
+                            k * a[0] * a[1] - sn * a[2],
+                            k * a[0] * a[2] + sn * a[1],
+                        ],
+                        [
+                            k * a[1] * a[0] + sn * a[2],
+                            cs + k * a[1] * a[1],
+                            k * a[1] * a[2] - sn * a[0],
+                        ],
+                        [
+                            k * a[2] * a[0] - sn * a[1],
+                            k * a[2] * a[1] + sn * a[0],
+                            cs + k * a[2] * a[2],
+                        ],
+                    ];
+                    f = f.then(&r, &[0.0; 3]);
+                }
+                Motion::Slide(a) => {
+                    f = f.then(&Frame::IDENTITY.r, &[a[0] * v, a[1] * v, a[2] * v]);
+                }
+            }
+            *slot = f.to32();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::convert::pose32_from_matrix;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn poses_match_the_chain() {
+        let robot = crate::RobotCollision::panda().expect("panda");
+        let chain = robot.chain();
+        let kin = Kin::new(robot.robot(), chain).expect("kin");
+        assert_eq!(kin.links(), chain.link_names().len());
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(11);
+        let mut out = vec![Pose32::IDENTITY; kin.links()];
+        let mut worst = 0.0f32;
+        for _ in 0..500 {
+            let q: Vec<f64> = chain
+                .lower()
+                .iter()
+                .zip(chain.upper())
+                .map(|(l, u)| l + rng.random::<f64>() * (u - l))
+                .collect();
+            kin.poses(&q, &mut out);
+            let want = chain.link_poses(&q).expect("poses");
+            for (a, m) in out.iter().zip(&want) {
+                let b = pose32_from_matrix(m);
+                for i in 0..3 {
+                    worst = worst.max((a.t[i] - b.t[i]).abs());
+                    for j in 0..3 {
+                        worst = worst.max((a.r[i][j] - b.r[i][j]).abs());
+                    }
+                }
+            }
+        }
+        // Both are f64 products rounded once to f32.
+        assert!(worst < 1e-6, "{worst}");
+    }
+}
