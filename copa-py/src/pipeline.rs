@@ -973,13 +973,15 @@ fn run(
     let view = views.into_iter().next().ok_or_else(|| {
         pipeline_message(Stage::Observe, "bad-input", "the capture holds no camera")
     })?;
+    let view = Arc::new(view);
     let run = done.run;
+    let grasp_trace = run.trace.clone();
     Ok(PyRunResult {
         grasp: Py::new(
             py,
             PyGrasp {
                 outcome: run.grasp,
-                view: Arc::new(view),
+                view: Arc::clone(&view),
                 trace: run.trace.clone(),
             },
         )?,
@@ -997,7 +999,7 @@ fn run(
                     py,
                     PyExecution {
                         exec,
-                        grasp_view: None,
+                        grasp_view: Some((Arc::clone(&view), grasp_trace)),
                     },
                 )
             })

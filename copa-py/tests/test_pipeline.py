@@ -73,6 +73,9 @@ def test_run_gives_what_the_command_gives(tmp_path: Path) -> None:
     assert np.all(np.diff(t) > 0)
     np.testing.assert_allclose(ex.hand_path[-1], CLI_POSES["P2"], atol=1e-3)
     assert ex.joint_names[0] == "panda_joint1"
+    # The grasp executed comes back with the execution (the chosen one or a fall-back).
+    assert ex.grasp is not None and ex.grasp_candidate is not None
+    assert ex.grasp.candidates == r.grasp.candidates and ex.grasp.object == r.grasp.object
 
     # The files of `copa run` (the transcript is the Vlm's own).
     written = json.loads((tmp_path / "plan.json").read_text())

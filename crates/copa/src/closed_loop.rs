@@ -1088,12 +1088,13 @@ mod tests {
         let g = exec.grasp.as_deref().expect("the grasp used");
         assert_eq!(g.chosen, used);
         assert_eq!(g.grasp, grasp.candidates[used]);
-        // Its own pre-grasp (10 cm back along its approach) and lift (10 cm up).
+        // Its own pre-grasp (10 cm back along its approach) and lift (10 cm, up or back).
         let at = g.grasp.world_from_hand.translation.vector;
         let back = g.pre_grasp.translation.vector - at;
         assert!((back + g.grasp.approach() * 0.10).norm() < 1e-9, "{back}");
         let up = g.lift.translation.vector - at;
-        assert!((up - g.up() * 0.10).norm() < 1e-9, "{up}");
+        let want = crate::grasping::lift_offset(&g.grasp.approach(), &g.up(), 0.10);
+        assert!((up - want).norm() < 1e-9, "{up}");
         // The hand ends at that lift.
         let end = exec.hand_path.last().expect("path");
         assert!((end.coords - g.lift.translation.vector).norm() < 1e-3);

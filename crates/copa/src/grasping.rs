@@ -39,7 +39,7 @@ pub struct GraspSettings {
     pub filter: FilterSettings,
     /// How far the pre-grasp pose backs off along the approach, metres.
     pub pre_grasp_distance: f64,
-    /// How far the hand lifts the object after closing, metres (world z).
+    /// How far the hand lifts the object after closing, metres ([`lift_offset`]).
     pub lift_distance: f64,
     /// Coarse-to-fine grounding (object first, then its parts on a crop); off, the part is chosen
     /// directly among the parts of every object on the whole image (the paper's ablation).
@@ -105,7 +105,8 @@ pub struct GraspOutcome {
     pub dilations: usize,
     /// The pre-grasp pose: P0 backed off along its approach.
     pub pre_grasp: Isometry3<f64>,
-    /// The lift pose: P0 raised along world z.
+    /// The lift pose: P0 raised along the table's up, or backed off along the approach for a
+    /// side grasp ([`lift_offset`]).
     pub lift: Isometry3<f64>,
     /// The object-level segmentation and marks of the view (reused by the motion module when it
     /// looks at the same view).
@@ -124,20 +125,34 @@ impl GraspOutcome {
 
 impl GraspOutcome {
     /// The same outcome with candidate `index` (into `candidates`) as the grasp: its pre-grasp
-    /// pose backed off along its own approach and its lift raised by the same distances as the
-    /// chosen grasp's. `None` for an index out of range.
+    /// pose backed off along its own approach and its lift (see [`lift_offset`]) by the same
+    /// distances as the chosen grasp's. `None` for an index out of range.
     #[must_use]
     pub fn with_candidate(&self, index: usize) -> Option<GraspOutcome> {
         let grasp = self.candidates.get(index)?.clone();
         let old = self.grasp.world_from_hand.translation.vector;
         let back = (self.pre_grasp.translation.vector - old).norm();
-        let raise = self.lift.translation.vector - old;
+        let distance = (self.lift.translation.vector - old).norm();
         let mut out = self.clone();
         out.pre_grasp = Translation3::from(-grasp.approach() * back) * grasp.world_from_hand;
-        out.lift = Translation3::from(raise) * grasp.world_from_hand;
+        out.lift = Translation3::from(lift_offset(&grasp.approach(), &self.up(), distance))
+            * grasp.world_from_hand;
         out.grasp = grasp;
         out.chosen = index;
         Some(out)
+    }
+}
+
+/// How the hand moves from the grasp to the lift pose: `distance` along `up`, or, for a side
+/// grasp (an approach within 60 degrees of horizontal), `distance` back along the approach: a
+/// handle held from the side may belong to a drawer or a door, which give way when pulled and
+/// not when raised.
+#[must_use]
+pub fn lift_offset(approach: &Vector3<f64>, up: &Vector3<f64>, distance: f64) -> Vector3<f64> {
+    if approach.dot(up).abs() < 0.5 {
+        -approach.normalize() * distance
+    } else {
+        up * distance
     }
 }
 
@@ -261,7 +276,8 @@ pub fn task_oriented_grasp<V: Vlm>(
     let approach = grasp.approach();
     let pre_grasp =
         Translation3::from(-approach * settings.pre_grasp_distance) * grasp.world_from_hand;
-    let lift = Translation3::from(up * settings.lift_distance) * grasp.world_from_hand;
+    let lift = Translation3::from(lift_offset(&approach, &up, settings.lift_distance))
+        * grasp.world_from_hand;
     trace.image(
         Stage::GraspProposal,
         "grasp.png",
@@ -355,5 +371,22 @@ pub(crate) fn missing_mark(stage: Stage, n: usize) -> PipelineError {
     PipelineError::Input {
         stage,
         message: format!("the model chose mark {n}, which is not on the image"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_side_grasp_backs_off_and_a_top_grasp_lifts() {
+        let up = Vector3::z();
+        let top = lift_offset(&Vector3::new(0.1, 0.0, -1.0).normalize(), &up, 0.1);
+        assert!((top - up * 0.1).norm() < 1e-12, "{top}");
+        let side = lift_offset(&Vector3::y(), &up, 0.1);
+        assert!((side + Vector3::y() * 0.1).norm() < 1e-12, "{side}");
+        // 45 degrees down is still a top grasp.
+        let steep = lift_offset(&Vector3::new(1.0, 0.0, -1.0).normalize(), &up, 0.1);
+        assert!((steep - up * 0.1).norm() < 1e-12, "{steep}");
     }
 }

@@ -1,6 +1,7 @@
 //! Task-aware motion planning, `{P1..PN} = g(instruction, O1)`: the VLM grounds every
 //! task-relevant part (objects first, then parts on crops), the parts are modelled as vectors or
-//! surfaces, the model writes spatial constraints and subsequent actions on the annotated image,
+//! surfaces (a vector of the grasped object held near one end points away from it, so that its
+//! point is the free end), the model writes spatial constraints and subsequent actions on the annotated image,
 //! and the SE(3) solver finds the motion `T` of the grasped object; the hand follows it rigidly
 //! (`P1 = T * P0`) and the actions give P2..PN.
 //!
@@ -561,12 +562,18 @@ fn ground_task_elements<V: Vlm>(
                 &extra,
             )
             .map_err(|e| PipelineError::component(Stage::Modelling, e))?;
+            let grasped = Some(*object) == grasped_mark;
+            let hand_point = Point3::from(o1.hand.translation.vector);
             elements.push(TaskElement {
                 id: (elements.len() + 1).to_string(),
                 object: *object,
                 part: p,
-                grasped: Some(*object) == grasped_mark,
-                element: model.element,
+                grasped,
+                element: if grasped {
+                    pointing_away(model.element, &hand_point)
+                } else {
+                    model.element
+                },
             });
         }
     }
@@ -586,6 +593,34 @@ fn ground_task_elements<V: Vlm>(
         });
     }
     Ok(elements)
+}
+
+/// A vector of the held object held near its tip (the hand within the last third of it, along
+/// its line) turned to point away from the hand, so that its tip (the element's point) is the
+/// free end a tool works with (a stick's end, a stem's end). Held nearer the middle, it keeps
+/// pointing away from the robot. Surfaces are returned as they are.
+fn pointing_away(element: PartElement, hand: &Point3<f64>) -> PartElement {
+    let near_tip = |tail: &Point3<f64>, tip: &Point3<f64>| {
+        let along = tip - tail;
+        let len2 = along.norm_squared();
+        len2 > 0.0 && (hand - tail).dot(&along) / len2 > 2.0 / 3.0
+    };
+    match element {
+        PartElement::Vector {
+            tail,
+            tip,
+            direction,
+            tail_pixel,
+            tip_pixel,
+        } if near_tip(&tail, &tip) => PartElement::Vector {
+            tail: tip,
+            tip: tail,
+            direction: -direction,
+            tail_pixel: tip_pixel,
+            tip_pixel: tail_pixel,
+        },
+        other => other,
+    }
 }
 
 /// Asks which parts matter on a part-level image (written to the trace as `file`); the chosen
@@ -770,5 +805,54 @@ impl AnswerParser for ConstraintParser {
         .map_err(|e| e.to_string())?;
         Problem::new(&set, &self.elements).map_err(|e| e.to_string())?;
         Ok(set)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Point2, Unit, Vector3};
+
+    fn vector(tail: [f64; 3], tip: [f64; 3]) -> PartElement {
+        let (tail, tip) = (Point3::from(tail), Point3::from(tip));
+        PartElement::Vector {
+            tail,
+            tip,
+            direction: Unit::new_normalize(tip - tail),
+            tail_pixel: Point2::new(1.0, 2.0),
+            tip_pixel: Point2::new(3.0, 4.0),
+        }
+    }
+
+    #[test]
+    fn a_vector_held_near_its_tip_turns_to_point_away_from_the_hand() {
+        let v = vector([0.3, 0.0, 0.05], [0.5, 0.0, 0.05]);
+        // Held 2 cm from the tip: the tip becomes the end away from the hand.
+        match pointing_away(v, &Point3::new(0.48, 0.0, 0.06)) {
+            PartElement::Vector {
+                tail,
+                tip,
+                direction,
+                tail_pixel,
+                tip_pixel,
+            } => {
+                assert_eq!(tip, Point3::new(0.3, 0.0, 0.05));
+                assert_eq!(tail, Point3::new(0.5, 0.0, 0.05));
+                assert!((direction.into_inner() + Vector3::x()).norm() < 1e-12);
+                assert_eq!(tip_pixel, Point2::new(1.0, 2.0));
+                assert_eq!(tail_pixel, Point2::new(3.0, 4.0));
+            }
+            other => panic!("{other:?}"),
+        }
+        // Held in the middle or near the tail: unchanged.
+        assert_eq!(pointing_away(v, &Point3::new(0.4, 0.0, 0.06)), v);
+        assert_eq!(pointing_away(v, &Point3::new(0.31, 0.0, 0.06)), v);
+        let s = PartElement::Surface {
+            centre: Point3::new(0.5, 0.0, 0.0),
+            normal: Vector3::z_axis(),
+            centre_pixel: Point2::new(0.0, 0.0),
+            inlier_fraction: 1.0,
+        };
+        assert_eq!(pointing_away(s, &Point3::new(0.5, 0.0, 0.0)), s);
     }
 }
