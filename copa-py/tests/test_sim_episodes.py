@@ -45,11 +45,13 @@ def test_closed_loop_episode_runs_to_an_outcome(task, tmp_path):
     assert (tmp_path / f"{task}-0-copa.png").is_file()
 
 
-@pytest.mark.parametrize(("task", "seed", "view"), [("scissors", 0, "after"), ("eraser", 4, "after"), ("eraser", 0, "grasp"), ("sweep", 0, "after")])
+@pytest.mark.parametrize(("task", "seed", "view"), [("scissors", 0, "grasp"), ("eraser", 4, "grasp"), ("glasses", 0, "grasp"), ("sweep", 0, "grasp"), ("scissors", 0, "after")])
 def test_episodes_that_succeed(task, seed, view):
     _skip_without_pipeline(f"test_episodes_that_succeed[{task}-{seed}-{view}]")
-    # The book lifted off the scissors and set down aside; the eraser dropped into the open drawer:
-    # checked on the physics state after executing both trajectories (seeded, so repeatable).
+    # The book lifted off the scissors and set down aside, the eraser dropped into the open drawer,
+    # the glasses set on the shelf, the nuts swept: checked on the physics state after executing
+    # both trajectories (seeded, so repeatable), with the motion grounded on O0 and, for the book,
+    # on O1 too.
     o = run_episode(task, seed, "copa", motion_view=view)
     assert o.success, f"{task}: {o.stage}: {o.message}"
     assert o.stage is None and o.timings["execute_motion"] > 0

@@ -173,7 +173,7 @@ def run_episode(
     robot_dir: Path | None = None,
     cameras: list[CameraSpec] | None = None,
     fuse_cameras: bool = False,
-    motion_view: str = "after",
+    motion_view: str = "grasp",
 ) -> Outcome:
     """Runs one episode of ``task`` (variation ``seed``) with ``method`` (a key of :data:`METHODS`).
 
@@ -181,10 +181,12 @@ def run_episode(
     strip of the front camera at the key moments and ``captures`` the two observations as copa
     MCAP files (``<task>-<seed>-<method>-O0.mcap``, ``-O1.mcap``). ``fuse_cameras`` adds the other
     cameras' points to the planner's collision world (``others=``); by default the planner sees the
-    pipeline's camera only, as ``copa run`` does with one capture. ``motion_view`` is ``"after"``
-    (the closed loop: the motion is grounded on O1, rendered after the lift, with the hand's measured
-    pose) or ``"grasp"`` (on O0 with the grasp applied, ``same_view=True``, as ``copa run`` does
-    with a single capture). Never raises for a pipeline failure: the outcome names the stage.
+    pipeline's camera only, as ``copa run`` does with one capture. ``motion_view`` is ``"grasp"``
+    (the default: the task-relevant parts are grounded on O0, where the hand does not hide the held
+    object, with the grasp applied, ``same_view=True``, as ``copa run`` does with a single capture;
+    O1 still gives the planner its collision world and the start) or ``"after"`` (grounded on O1,
+    rendered after the lift, with the hand's measured pose). Never raises for a pipeline failure:
+    the outcome names the stage.
     """
     outcome = Outcome(task, seed, method)
     try:

@@ -84,8 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--video", nargs="*", default=[], metavar="EPISODE",
                    help="image strips of these episodes (TASK-SEED-METHOD, or 'all')")
     p.add_argument("--captures", action="store_true", help="write both observations of each episode as MCAP")
-    p.add_argument("--motion-view", choices=["after", "grasp"], default="after",
-                   help="ground the motion on O1 after the lift (after) or on O0 with the grasp applied (grasp)")
+    p.add_argument("--motion-view", choices=["after", "grasp"], default="grasp",
+                   help="ground the motion on O0 with the grasp applied (grasp, the default) or on O1 after the lift (after)")
     p.add_argument("--fuse-cameras", action="store_true",
                    help="give the planner the second camera's points too")
     a = p.parse_args(argv)

@@ -218,11 +218,11 @@ def hammer(seed: int) -> Variation:
     block_body = Body("block", (bx, by, 0.0), [_box("block", (0.04, 0.04, 0.02), (0, 0, 0.02), block)], free=False, children=[nail])
     bodies = [hammer_body, block_body, _distractor(rng, [(hx, hy), (bx, by)])]
     constraints = f"""<Start Constraint>
-1. Surface {{hammer_head.id}} is parallel to the table surface.
-2. Point {{hammer_head.id}} is inside the box from {_above(bx, by, 0.17, 0.19)}.
+1. Keep the current orientation.
+2. Point {{hammer_head.id}} is inside the box from {_above(bx, by, 0.19, 0.20, 0.005)}.
 <End Constraint>
 <Start Subsequent Actions>
-1. Move down 5 cm.
+1. Move down 4 cm.
 <End Subsequent Actions>"""
     watch = {"nail": lambda w: w.joint_value("nail_slide")}
 
@@ -478,7 +478,7 @@ def eraser(seed: int) -> Variation:
     # The drawer's floor centre, opened toward -y.
     dx, dy = cx, cy - opened
     constraints = f"""<Start Constraint>
-1. Surface {{eraser.id}} is parallel to the table surface.
+1. Keep the current orientation.
 2. Point {{eraser.id}} is inside the box from {_above(dx, dy, 0.17, 0.19, 0.02)}.
 <End Constraint>
 <Start Subsequent Actions>
@@ -512,7 +512,8 @@ def flower(seed: int) -> Variation:
         [
             _box("flower_stem", (stem_half, 0.008, 0.008), (0.0, 0, 0.045), PALETTE["green"], mass=0.02),
             _box("flower_blossom", (0.03, 0.03, 0.03), (-stem_half - 0.026, 0, 0.03), bloom, mass=0.03),
-            _box("flower_stem", (0.008, 0.014, 0.019), (stem_half - 0.025, 0, 0.019), PALETTE["green"], mass=0.003),
+            # A leaf near the blossom holds the stem off the table (where a hand takes a flower).
+            _box("flower_stem", (0.008, 0.014, 0.019), (-stem_half + 0.045, 0, 0.019), PALETTE["green"], mass=0.003),
         ],
         yaw=yaw,
     )
@@ -585,7 +586,7 @@ def glasses(seed: int) -> Variation:
     )
     bodies = [gl, shelf, _distractor(rng, [(gx, gy), (sx, sy)])]
     constraints = f"""<Start Constraint>
-1. Surface {{glasses_frame.id}} is parallel to the table surface.
+1. Keep the current orientation.
 2. Point {{glasses_frame.id}} is inside the box from {_above(sx, sy, 0.24, 0.26, 0.02)}.
 <End Constraint>
 <Start Subsequent Actions>
@@ -677,12 +678,12 @@ def sweep(seed: int) -> Variation:
         start.append(p)
         nuts.append(Body(f"nut{k}", p, [_box("nuts", (0.009, 0.009, 0.01), (0, 0, 0.01), PALETTE["silver"], mass=0.01)]))
     bodies = [brush, pen, *nuts]
-    # After the lift the head is 10 cm above its place: down to 1 cm above the table, then across.
+    # The brush back where it was grasped, the head raised 1 cm off the table, then across.
     constraints = """<Start Constraint>
 1. Keep the current orientation.
 <End Constraint>
 <Start Subsequent Actions>
-1. Move down 9 cm.
+1. Move up 1 cm.
 2. Move left 18 cm.
 <End Subsequent Actions>"""
 
