@@ -1,22 +1,24 @@
-//! `pipeline`: the whole CoPa pipeline on the shipped captures with the recorded VLM answers
+//! `pipeline`: the whole of `copa run` on the shipped captures with the recorded VLM answers
 //! replayed, time per stage and in total, the model's time excluded (a replay answers at once;
 //! its measured latency is subtracted anyway).
 //!
-//! Stages: object-level segmentation and marks with the object question (`grasp-object`), the
-//! part crop (`grasp-part`), grasp proposals filtered by the part (`grasp-proposal`), task-part
-//! grounding (`task-parts`), part modelling, the constraint question (`constraints`), the SE(3)
-//! solve and actions (`solve`), IK of every pose (`ik`) and RRT-Connect with shortcutting, timing
-//! and the final check (`planning`). `--runs N` (default 20) repetitions; medians are reported.
-//! There is no peer: the reference implementation calls SAM, GraspNet and a hosted model at every
-//! stage and publishes no timings to compare with.
+//! Stages: reading the capture (`observe`), object-level segmentation and marks with the object
+//! question (`grasp-object`), the part crop (`grasp-part`), grasp proposals filtered by the part
+//! (`grasp-proposal`), task-part grounding (`task-parts`), part modelling, the constraint
+//! question (`constraints`), the SE(3) solve and actions (`solve`), IK of every pose (`ik`) and
+//! RRT-Connect with the grasped object attached, shortcutting, timing and the final check
+//! (`planning`). It goes through [`copa::run_capture`], as `copa run` does, over every camera
+//! of the capture. `--runs N` (default 20) repetitions; medians are reported. There is no peer:
+//! the reference implementation calls SAM, GraspNet and a hosted model at every stage and
+//! publishes no timings to compare with.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow};
-use copa::{ExecutionSettings, PipelineSettings, View, plan_execution};
-use copa_capture::folder::CaptureFolder;
-use copa_plan::RobotCollision;
+use copa::closed_loop::run_capture;
+use copa::{ExecutionSettings, PipelineSettings};
+use copa_capture::ObservationOptions;
 use copa_vlm::{Blocking, Replay};
 
 use crate::common;
@@ -44,13 +46,9 @@ pub fn run(args: &[String]) -> Result<()> {
         }
     }
     let root = common::workspace_root();
-    let robot = RobotCollision::panda().map_err(|e| anyhow!("{e}"))?;
     let mut totals = Vec::new();
     let mut per_stage: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for (dir, instruction, transcript) in CAPTURES {
-        let folder = CaptureFolder::open(&root.join(dir)).map_err(|e| anyhow!("{e}"))?;
-        let name = folder.frames().first().context("no frame")?.clone();
-        let frame = folder.load(&name).map_err(|e| anyhow!("{e}"))?;
         let settings = PipelineSettings::seeded(0);
         let transcript = root.join(transcript);
         let vlm = Blocking::new(Replay::open(&transcript).map_err(|e| anyhow!("{e}"))?)
@@ -58,13 +56,22 @@ pub fn run(args: &[String]) -> Result<()> {
         let exec_settings = ExecutionSettings::default();
         for k in 0..runs.max(1) {
             let t = Instant::now();
-            // The view is part of the pipeline: the cloud is built from the depth image.
-            let view = View::from_frame(&frame).map_err(|e| anyhow!("{e}"))?;
-            let observe = t.elapsed().as_secs_f64();
-            let r = copa::run(&vlm, instruction, &view, &view, &settings)
-                .map_err(|f| anyhow!("{dir}: {f}"))?;
-            let exec = plan_execution(&view, &[], &r, &robot, None, &exec_settings)
+            let obs = copa_capture::open(&root.join(dir), &ObservationOptions::default())
                 .map_err(|e| anyhow!("{dir}: {e}"))?;
+            let observe = t.elapsed().as_secs_f64();
+            let done = run_capture(
+                &vlm,
+                instruction,
+                &obs,
+                None,
+                &settings,
+                &exec_settings,
+                true,
+                None,
+            )
+            .map_err(|f| anyhow!("{dir}: {}", f.error))?;
+            let r = &done.run;
+            let exec = done.execution.as_ref().context("no execution planned")?;
             let total = t.elapsed().as_secs_f64() - r.trace.vlm_time().as_secs_f64();
             totals.push(total * 1e3);
             let mut add = |stage: &str, s: f64| {
@@ -78,7 +85,8 @@ pub fn run(args: &[String]) -> Result<()> {
             add("planning", exec.plan_seconds);
             if k == 0 {
                 eprintln!(
-                    "{dir}: {} exchanges, {} trajectory points over {:.2} s",
+                    "{dir}: {} cameras, {} exchanges, {} trajectory points over {:.2} s",
+                    obs.cameras.len(),
                     r.trace.exchanges.len(),
                     exec.trajectory.times.len(),
                     exec.trajectory.times.last().copied().unwrap_or(0.0)

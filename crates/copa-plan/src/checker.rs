@@ -9,12 +9,14 @@ use parry3d::math::Isometry as PIso;
 use parry3d::shape::{Ball, SharedShape};
 use serde::Serialize;
 
-use crate::convert::{Pose32, parry_from_iso, parry_from_pose32, pose32_from_matrix};
+use crate::convert::{
+    Pose32, parry_from_iso, parry_from_pose32, pose32_from_iso, pose32_from_matrix,
+};
 use crate::error::{PlanError, Result};
 use crate::kin::Kin;
 use crate::moveit::{AttachedObject, Scene};
 use crate::robot::RobotCollision;
-use crate::world::{SPHERE_PAD, World};
+use crate::world::{SPHERE_PAD, World, point_box_dist2};
 
 /// Default motion resolution: samples per radian of joint-space (Euclidean) distance.
 pub const DEFAULT_RESOLUTION: f64 = 32.0;
@@ -165,6 +167,8 @@ struct AttachedRt {
     chain_link: usize,
     /// `(chain_from_shape, shape)`.
     shapes: Vec<(Isometry3<f64>, SharedShape)>,
+    /// Per shape, its closed-form stand-in for the fast tests.
+    fast: Vec<FastShape>,
     /// Bounding sphere in the chain link's frame.
     bound: [f32; 4],
     /// Per geometry link: may it be touched?
@@ -173,6 +177,18 @@ struct AttachedRt {
     skip: Vec<u32>,
     /// Sweep bound of the object per chain variable (see [`crate::robot::SweepModel`]).
     sweep: Vec<f64>,
+}
+
+/// An attached shape as the fast tests see it.
+#[derive(Debug, Clone, Copy)]
+struct FastShape {
+    /// Chain link from shape.
+    local: Pose32,
+    /// Bounding sphere in the chain link's frame.
+    bound: [f32; 4],
+    /// Half extents of a box (the held object's cells), tested in closed form; `None` for
+    /// shapes left to parry.
+    half: Option<[f32; 3]>,
 }
 
 /// Reusable buffers for [`Checker::is_valid_with`] (one per thread; the plain
@@ -498,6 +514,7 @@ impl Checker {
         let mut tmp = World::new();
         let mut shapes = Vec::new();
         let mut bounds = Vec::new();
+        let mut fast = Vec::new();
         for (link_from_shape, shape) in &object.shapes {
             // Validates the shape and builds its parry form.
             tmp.add_shape(&object.id, &Isometry3::identity(), shape)?;
@@ -511,6 +528,18 @@ impl Checker {
             bounds.push(copa_robot::Sphere {
                 center: bs.center.cast::<f64>(),
                 radius: f64::from(bs.radius),
+            });
+            fast.push(FastShape {
+                local: pose32_from_iso(&shape_pose),
+                bound: [bs.center.x, bs.center.y, bs.center.z, bs.radius],
+                half: match shape {
+                    crate::moveit::ShapeSpec::Box { half_extents } => Some([
+                        half_extents.x as f32,
+                        half_extents.y as f32,
+                        half_extents.z as f32,
+                    ]),
+                    _ => None,
+                },
             });
             shapes.push((shape_pose, shared));
         }
@@ -534,6 +563,7 @@ impl Checker {
             id: object.id.clone(),
             chain_link,
             shapes,
+            fast,
             bound,
             touch,
             skip: Vec::new(),
@@ -992,7 +1022,8 @@ impl Checker {
 
     /// Contacts of attached object `k`: `(other name, kind)`; stops at the first when `all` is
     /// false. The object is grown by `pad` metres and link `i` by `link_pads[i]` (0 when the
-    /// slice is shorter).
+    /// slice is shorter). Boxes are tested in closed form, unless `reference` asks for parry
+    /// on every shape.
     fn attached_contacts(
         &self,
         k: usize,
@@ -1000,6 +1031,7 @@ impl Checker {
         all: bool,
         pad: f32,
         link_pads: &[f32],
+        reference: bool,
     ) -> Vec<(String, ContactKind)> {
         let a = &self.attached[k];
         let mut out = Vec::new();
@@ -1013,13 +1045,25 @@ impl Checker {
         {
             let mut seen = BTreeSet::new();
             for s in 0..a.shapes.len() {
-                let sp = self.attached_pose(k, s, poses);
-                if let Some(o) =
-                    self.world
-                        .intersects_shape_within(a.shapes[s].1.as_ref(), &sp, pad, |o| {
-                            skip_fn(o) || seen.contains(&o)
-                        })
-                {
+                let f = &a.fast[s];
+                let shape = a.shapes[s].1.as_ref();
+                let skip_seen = |o: u32| skip_fn(o) || seen.contains(&o);
+                let hit = match f.half {
+                    Some(half) if !reference => self.world.box_hit(
+                        &pose.compose(&f.local),
+                        half,
+                        pad,
+                        shape,
+                        || self.attached_pose(k, s, poses),
+                        skip_seen,
+                    ),
+                    _ => {
+                        let sp = self.attached_pose(k, s, poses);
+                        self.world
+                            .intersects_shape_within(shape, &sp, pad, skip_seen)
+                    }
+                };
+                if let Some(o) = hit {
                     seen.insert(o);
                     out.push((self.world.id(o).to_owned(), ContactKind::AttachedWorld));
                     if !all {
@@ -1038,6 +1082,19 @@ impl Checker {
                 continue;
             }
             let hit = (0..a.shapes.len()).any(|s| {
+                let f = &a.fast[s];
+                if let (Some(half), false) = (f.half, reference) {
+                    let sc = place(pose, &f.bound);
+                    let inv = pose.compose(&f.local).inverse();
+                    return l.clusters.iter().any(|c| {
+                        spheres_touch(sc, f.bound[3] + grow, place(lp, &c.bound), c.bound[3])
+                            && l.fine[c.start as usize..c.end as usize].iter().any(|fs| {
+                                let p = inv.apply(place(lp, fs));
+                                let r = fs[3] + SPHERE_PAD + grow;
+                                point_box_dist2(p, half) <= r * r
+                            })
+                    });
+                }
                 let sp = self.attached_pose(k, s, poses);
                 let shape = a.shapes[s].1.as_ref();
                 l.clusters.iter().any(|c| {
@@ -1154,10 +1211,13 @@ impl Checker {
             for k in 0..self.attached.len() {
                 let pad = pads.attached.get(k).map_or(0.0, |p| p * w);
                 if !self
-                    .attached_contacts(k, poses, false, pad, &scaled)
+                    .attached_contacts(k, poses, false, pad, &scaled, false)
                     .is_empty()
                 {
-                    if !self.attached_contacts(k, poses, false, 0.0, &[]).is_empty() {
+                    if !self
+                        .attached_contacts(k, poses, false, 0.0, &[], false)
+                        .is_empty()
+                    {
                         return Some(false);
                     }
                     sure = false;
@@ -1180,8 +1240,10 @@ impl Checker {
                 return false;
             }
         }
-        (0..self.attached.len())
-            .all(|k| self.attached_contacts(k, poses, false, 0.0, &[]).is_empty())
+        (0..self.attached.len()).all(|k| {
+            self.attached_contacts(k, poses, false, 0.0, &[], false)
+                .is_empty()
+        })
     }
 
     /// The detailed test: the same answer as [`Checker::is_valid`], with every contact named
@@ -1222,7 +1284,7 @@ impl Checker {
                 }
             }
             for k in 0..self.attached.len() {
-                for (other, kind) in self.attached_contacts(k, poses, true, 0.0, &[]) {
+                for (other, kind) in self.attached_contacts(k, poses, true, 0.0, &[], false) {
                     contacts.push(Contact {
                         first: self.attached[k].id.clone(),
                         second: other,
@@ -1305,7 +1367,7 @@ impl Checker {
         let attached = self.with_poses(q, |poses| {
             let mut v = Vec::new();
             for k in 0..self.attached.len() {
-                for (other, kind) in self.attached_contacts(k, poses, true, 0.0, &[]) {
+                for (other, kind) in self.attached_contacts(k, poses, true, 0.0, &[], true) {
                     v.push(Contact {
                         first: self.attached[k].id.clone(),
                         second: other,

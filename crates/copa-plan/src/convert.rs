@@ -29,6 +29,23 @@ impl Pose32 {
         ]
     }
 
+    /// `self * other`: `other`'s frame expressed through `self`.
+    #[inline(always)]
+    pub fn compose(&self, other: &Self) -> Self {
+        let a = &self.r;
+        let b = &other.r;
+        let mut r = [[0.0f32; 3]; 3];
+        for (i, row) in r.iter_mut().enumerate() {
+            for (j, x) in row.iter_mut().enumerate() {
+                *x = a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j];
+            }
+        }
+        Self {
+            r,
+            t: self.apply(other.t),
+        }
+    }
+
     /// The inverse transform.
     pub fn inverse(&self) -> Self {
         let r = &self.r;

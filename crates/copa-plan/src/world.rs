@@ -815,6 +815,104 @@ impl World {
         None
     }
 
+    /// The first object (its index) that an oriented box touches: `world_from_box` and `half`
+    /// extents, grown by `margin` metres along its own axes (which contains the box grown by
+    /// `margin` in every direction, so the answer stays conservative). Boxes, voxels and spheres
+    /// are tested in closed form (separating axes; point to box), the other shapes with parry
+    /// against `exact`, the box's parry form, posed by `parry_pose()`.
+    pub(crate) fn box_hit(
+        &self,
+        world_from_box: &Pose32,
+        half: [f32; 3],
+        margin: f32,
+        exact: &dyn Shape,
+        parry_pose: impl Fn() -> PIso<f32>,
+        skip: impl Fn(u32) -> bool,
+    ) -> Option<u32> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let grow = margin.max(0.0) + SPHERE_PAD;
+        let grown = [half[0] + grow, half[1] + grow, half[2] + grow];
+        let e = rotate_extent(world_from_box, grown);
+        let c = world_from_box.t;
+        let lo = [c[0] - e[0], c[1] - e[1], c[2] - e[2]];
+        let hi = [c[0] + e[0], c[1] + e[1], c[2] + e[2]];
+        let box_from_world = world_from_box.inverse();
+        let mut parry_at: Option<PIso<f32>> = None;
+        let mut touches = |o: &Obstacle| -> bool {
+            match o.prim {
+                Prim::Aabb { lo: blo, hi: bhi } => {
+                    let at = Pose32 {
+                        r: Pose32::IDENTITY.r,
+                        t: [
+                            (blo[0] + bhi[0]) * 0.5,
+                            (blo[1] + bhi[1]) * 0.5,
+                            (blo[2] + bhi[2]) * 0.5,
+                        ],
+                    };
+                    let hb = [
+                        (bhi[0] - blo[0]) * 0.5,
+                        (bhi[1] - blo[1]) * 0.5,
+                        (bhi[2] - blo[2]) * 0.5,
+                    ];
+                    boxes_intersect(world_from_box, grown, &at, hb)
+                }
+                Prim::Box { inv, half: hb } => {
+                    boxes_intersect(world_from_box, grown, &inv.inverse(), hb)
+                }
+                Prim::Sphere { c: sc, r } => {
+                    let p = box_from_world.apply(sc);
+                    let rr = r + grow;
+                    point_box_dist2(p, half) <= rr * rr
+                }
+                _ => {
+                    let at = *parry_at.get_or_insert_with(&parry_pose);
+                    let (opose, oshape) = &self.exact[o.exact as usize];
+                    if margin > 0.0 {
+                        parry3d::query::distance(&at, exact, opose, oshape.as_ref()).unwrap_or(0.0)
+                            <= margin
+                    } else {
+                        parry3d::query::intersection_test(&at, exact, opose, oshape.as_ref())
+                            .unwrap_or(true)
+                    }
+                }
+            }
+        };
+        let mut stack = [0u32; 64];
+        let mut top = 1usize;
+        while top > 0 {
+            top -= 1;
+            let node = &self.nodes[stack[top] as usize];
+            if !boxes_overlap(lo, hi, node.lo, node.hi) {
+                continue;
+            }
+            if node.count == 0 {
+                if top + 2 > stack.len() {
+                    // Deeper than the stack: test every shape.
+                    return self
+                        .sorted
+                        .iter()
+                        .find(|o| {
+                            boxes_overlap(lo, hi, o.lo, o.hi) && !skip(o.object) && touches(o)
+                        })
+                        .map(|o| o.object);
+                }
+                stack[top] = node.first;
+                stack[top + 1] = node.first + 1;
+                top += 2;
+                continue;
+            }
+            let first = node.first as usize;
+            for o in &self.sorted[first..first + node.count as usize] {
+                if boxes_overlap(lo, hi, o.lo, o.hi) && !skip(o.object) && touches(o) {
+                    return Some(o.object);
+                }
+            }
+        }
+        None
+    }
+
     /// The exact test of one ball (parry, no padding), for reference checks.
     pub(crate) fn ball_exact(
         &self,
@@ -908,7 +1006,227 @@ pub(crate) fn box_dist2(c: [f32; 3], lo: [f32; 3], hi: [f32; 3]) -> f32 {
     d2
 }
 
+/// Squared distance from a point to a box centred on the origin with `half` extents (all in
+/// the box frame).
+#[inline(always)]
+pub(crate) fn point_box_dist2(p: [f32; 3], half: [f32; 3]) -> f32 {
+    let mut d2 = 0.0;
+    for k in 0..3 {
+        let d = (p[k].abs() - half[k]).max(0.0);
+        d2 += d * d;
+    }
+    d2
+}
+
+/// Whether two oriented boxes (world poses and half extents) intersect: no separating axis
+/// among the six face normals and the nine edge-pair directions. Near-parallel edges get a
+/// small slack in the rotation's magnitudes, which can only add contacts.
+pub(crate) fn boxes_intersect(a: &Pose32, ha: [f32; 3], b: &Pose32, hb: [f32; 3]) -> bool {
+    // B's axes and centre in A's frame: r[i][j] = a_i . b_j, t[i] = a_i . (cb - ca).
+    let d = [b.t[0] - a.t[0], b.t[1] - a.t[1], b.t[2] - a.t[2]];
+    let mut r = [[0.0f32; 3]; 3];
+    let mut ar = [[0.0f32; 3]; 3];
+    let mut t = [0.0f32; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            r[i][j] = a.r[0][i] * b.r[0][j] + a.r[1][i] * b.r[1][j] + a.r[2][i] * b.r[2][j];
+            ar[i][j] = r[i][j].abs() + 1e-6;
+        }
+        t[i] = a.r[0][i] * d[0] + a.r[1][i] * d[1] + a.r[2][i] * d[2];
+    }
+    for i in 0..3 {
+        let rb = hb[0] * ar[i][0] + hb[1] * ar[i][1] + hb[2] * ar[i][2];
+        if t[i].abs() > ha[i] + rb {
+            return false;
+        }
+    }
+    for j in 0..3 {
+        let ra = ha[0] * ar[0][j] + ha[1] * ar[1][j] + ha[2] * ar[2][j];
+        let tj = t[0] * r[0][j] + t[1] * r[1][j] + t[2] * r[2][j];
+        if tj.abs() > ra + hb[j] {
+            return false;
+        }
+    }
+    // Axis a_i x b_j.
+    for i in 0..3 {
+        let (i1, i2) = ((i + 1) % 3, (i + 2) % 3);
+        for j in 0..3 {
+            let (j1, j2) = ((j + 1) % 3, (j + 2) % 3);
+            let ra = ha[i1] * ar[i2][j] + ha[i2] * ar[i1][j];
+            let rb = hb[j1] * ar[i][j2] + hb[j2] * ar[i][j1];
+            let tt = t[i2] * r[i1][j] - t[i1] * r[i2][j];
+            if tt.abs() > ra + rb {
+                return false;
+            }
+        }
+    }
+    true
+}
+
 #[inline(always)]
 fn boxes_overlap(alo: [f32; 3], ahi: [f32; 3], blo: [f32; 3], bhi: [f32; 3]) -> bool {
     (0..3).all(|k| alo[k] <= bhi[k] && blo[k] <= ahi[k])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn random_box(rng: &mut impl Rng) -> (Isometry3<f64>, Vector3<f64>) {
+        let pose = Isometry3::new(
+            Vector3::new(
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+            ),
+            Vector3::new(
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-3.0..3.0),
+            ),
+        );
+        let half = Vector3::new(
+            rng.random_range(0.005..0.06),
+            rng.random_range(0.005..0.06),
+            rng.random_range(0.005..0.06),
+        );
+        (pose, half)
+    }
+
+    fn h32(h: &Vector3<f64>) -> [f32; 3] {
+        [h.x as f32, h.y as f32, h.z as f32]
+    }
+
+    #[test]
+    fn box_tests_agree_with_parry() {
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(5);
+        let (mut hits, mut near) = (0, 0);
+        for _ in 0..4000 {
+            let (pa, ha) = random_box(&mut rng);
+            let (pb, hb) = random_box(&mut rng);
+            let ca = Cuboid::new(ha.cast::<f32>());
+            let cb = Cuboid::new(hb.cast::<f32>());
+            let d = parry3d::query::distance(&parry_from_iso(&pa), &ca, &parry_from_iso(&pb), &cb)
+                .expect("cuboids");
+            let ours = boxes_intersect(
+                &pose32_from_iso(&pa),
+                h32(&ha),
+                &pose32_from_iso(&pb),
+                h32(&hb),
+            );
+            if d <= 0.0 {
+                hits += 1;
+                assert!(
+                    ours,
+                    "missed an intersection of {pa} {ha:?} and {pb} {hb:?}"
+                );
+            } else if ours {
+                // Only the slack for near-parallel edges may add a contact.
+                near += 1;
+                assert!(d < 1e-4, "contact claimed {d} m apart");
+            }
+            // A sphere against the box, in closed form.
+            let c: [f32; 3] = [
+                rng.random_range(-0.15..0.15),
+                rng.random_range(-0.15..0.15),
+                rng.random_range(-0.15..0.15),
+            ];
+            let r = rng.random_range(0.001..0.05f32);
+            let inv = pose32_from_iso(&pa).inverse();
+            let ours = point_box_dist2(inv.apply(c), h32(&ha)) <= r * r;
+            let theirs = parry3d::query::intersection_test(
+                &PIso::translation(c[0], c[1], c[2]),
+                &Ball::new(r),
+                &parry_from_iso(&pa),
+                &ca,
+            )
+            .expect("ball and cuboid");
+            let dist = parry3d::query::distance(
+                &PIso::translation(c[0], c[1], c[2]),
+                &Ball::new(r),
+                &parry_from_iso(&pa),
+                &ca,
+            )
+            .expect("ball and cuboid");
+            if dist.abs() > 1e-5 {
+                assert_eq!(ours, theirs, "sphere {c:?} {r} against {pa} {ha:?}");
+            }
+        }
+        assert!(hits > 400, "only {hits} intersecting pairs");
+        assert!(near < 40, "{near} contacts claimed for separate boxes");
+    }
+
+    #[test]
+    fn box_queries_against_the_world_are_conservative_and_tight() {
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(8);
+        let mut w = World::new();
+        let cloud: Vec<Point3<f64>> = (0..300)
+            .map(|_| {
+                Point3::new(
+                    rng.random_range(-0.1..0.1),
+                    rng.random_range(-0.1..0.1),
+                    rng.random_range(-0.02..0.02),
+                )
+            })
+            .collect();
+        w.add_point_cloud("cloud", &cloud, 0.02).expect("cloud");
+        let (pose, half) = random_box(&mut rng);
+        w.add_box("box", &pose, half).expect("box");
+        w.add_sphere("ball", Point3::new(0.0, 0.1, 0.08), 0.03)
+            .expect("sphere");
+        w.add_capsule(
+            "capsule",
+            &Isometry3::translation(-0.1, 0.0, 0.1),
+            0.02,
+            0.05,
+        )
+        .expect("capsule");
+        let (mut hits, mut grown_hits) = (0, 0);
+        for _ in 0..2000 {
+            let (mut p, h) = random_box(&mut rng);
+            p.translation.vector *= 2.0;
+            let shape = Cuboid::new(h.cast::<f32>());
+            let pp = parry_from_iso(&p);
+            let exact = w.intersects_shape_at(&shape, &pp, |_| false).is_some();
+            let ours = w
+                .box_hit(&pose32_from_iso(&p), h32(&h), 0.0, &shape, || pp, |_| false)
+                .is_some();
+            if exact {
+                hits += 1;
+                assert!(ours, "missed a contact of {p} {h:?}");
+            }
+            if ours && !exact {
+                let d = w.distance_to_shape(&shape, &p).expect("world").0;
+                assert!(d < 1e-4, "contact claimed {d} m away");
+            }
+            // Grown by a margin: every shape within the margin is found.
+            let margin = 0.01;
+            let within = w.intersects_shape_within(&shape, &pp, margin, |_| false);
+            let ours = w.box_hit(
+                &pose32_from_iso(&p),
+                h32(&h),
+                margin,
+                &shape,
+                || pp,
+                |_| false,
+            );
+            if within.is_some() {
+                grown_hits += 1;
+                assert!(
+                    ours.is_some(),
+                    "missed a shape within {margin} m of {p} {h:?}"
+                );
+            }
+            // Skipped objects are skipped.
+            assert!(
+                w.box_hit(&pose32_from_iso(&p), h32(&h), 0.0, &shape, || pp, |_| true)
+                    .is_none()
+            );
+        }
+        assert!(
+            hits > 100 && grown_hits > hits,
+            "{hits} contacts, {grown_hits} grown"
+        );
+    }
 }

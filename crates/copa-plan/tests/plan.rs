@@ -498,6 +498,86 @@ fn fast_check_never_says_free_when_the_exact_check_collides() {
 }
 
 #[test]
+fn held_cells_are_checked_as_exactly_as_parry_checks_them() {
+    // A held object made of tilted 2 cm cells, as copa attaches a grasped part.
+    let cells: Vec<(Isometry3<f64>, ShapeSpec)> = (0..12)
+        .map(|i| {
+            let x = f64::from(i % 3) * 0.02 - 0.02;
+            let y = f64::from(i / 3) * 0.02 - 0.03;
+            (
+                Isometry3::new(Vector3::new(x, y, 0.14), Vector3::new(0.3, -0.2, 0.1)),
+                ShapeSpec::Box {
+                    half_extents: Vector3::new(0.012, 0.011, 0.015),
+                },
+            )
+        })
+        .collect();
+    // Every kind of shape, and a voxelised shelf where the hand often is.
+    let mut world = mixed_world();
+    let sheet: Vec<Point3<f64>> = (0..1200)
+        .map(|i| {
+            let (u, v) = (f64::from(i % 40), f64::from(i / 40));
+            Point3::new(
+                0.1 + 0.015 * u,
+                -0.3 + 0.02 * v,
+                0.35 + 0.01 * (u * 0.3).sin(),
+            )
+        })
+        .collect();
+    world.add_point_cloud("shelf", &sheet, 0.02).expect("cloud");
+    let mut checker = Checker::new(world, panda());
+    checker
+        .attach(&AttachedObject {
+            id: "held".into(),
+            link: "panda_hand".into(),
+            shapes: cells,
+            touch_links: vec!["panda_leftfinger".into(), "panda_rightfinger".into()],
+        })
+        .expect("attach");
+    let chain = checker.robot().chain().clone();
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(23);
+    let held = |v: &Validity| match v {
+        Validity::Collision { contacts } => contacts
+            .iter()
+            .filter(|c| c.first == "held")
+            .map(|c| c.second.clone())
+            .collect::<Vec<_>>(),
+        _ => Vec::new(),
+    };
+    let (mut touching, mut same) = (0, 0);
+    let n = 600;
+    for _ in 0..n {
+        let q: Vec<f64> = chain
+            .lower()
+            .iter()
+            .zip(chain.upper())
+            .map(|(l, u)| l + rng.random::<f64>() * (u - l))
+            .collect();
+        let exact = held(&checker.check_exact(&q));
+        let fast = held(&checker.check(&q));
+        if !exact.is_empty() {
+            touching += 1;
+            assert!(
+                exact.iter().all(|o| fast.contains(o)),
+                "at {q:?} parry finds {exact:?}, the closed-form test {fast:?}"
+            );
+            assert!(!checker.is_valid(&q));
+        }
+        if exact == fast {
+            same += 1;
+        }
+    }
+    assert!(
+        touching > n / 20,
+        "only {touching} contacts of the held cells"
+    );
+    assert!(
+        same >= n * 98 / 100,
+        "the same contacts at only {same} of {n}"
+    );
+}
+
+#[test]
 fn world_queries_name_objects() {
     let w = mixed_world();
     assert_eq!(
