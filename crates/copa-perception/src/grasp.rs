@@ -410,7 +410,9 @@ impl AntipodalSettings {
 /// when it is tilted by less than `max_tilt`; closing axes along the minor principal axis of the
 /// target's points around the seed (projected across the approach), rotated by `closing_angles`.
 /// The two contacts are the outermost target points across the closing axis in the finger slab;
-/// the score is `0.4 * antipodality + 0.3 * fill + 0.3 * approach`, where antipodality is how well the
+/// the score is `0.4 * antipodality + 0.3 * fill + 0.3 * approach`, times the squared cosine of the
+/// closing axis's rotation from the minor axis (a part gripped askew turns in the hand as the fingers
+/// square it up), where antipodality is how well the
 /// contacts' normals oppose each other along the closing axis (projected across the approach, 1 when
 /// both point straight outward), fill is the points between the fingers (saturating at four times
 /// `min_points_between`) and approach is the cosine between the approach and straight down.
@@ -575,7 +577,10 @@ impl GraspProposer for AntipodalSampler {
                     let t = minor + da;
                     let hint = bx * t.cos() + by * t.sin();
                     let Some(rot) = frame(a, &hint) else { continue };
-                    if let Some(g) = self.try_pose(input, &view, &local, &p, &rot, &up) {
+                    if let Some(mut g) = self.try_pose(input, &view, &local, &p, &rot, &up) {
+                        // Closing askew to the part squares it up between the fingers, turning
+                        // it in the hand by the angle: such grasps rank below square ones.
+                        g.score *= da.cos().powi(2);
                         out.push(g);
                     }
                 }

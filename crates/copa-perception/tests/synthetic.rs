@@ -304,6 +304,45 @@ fn antipodal_grasps_are_collision_free_and_close_on_the_object() {
 }
 
 #[test]
+fn the_best_grasps_on_a_stick_close_square_across_it() {
+    // A flat stick at several yaws: the fingers should close across it, not askew (the fingers
+    // would turn it in the hand by the difference).
+    for yaw in [0.2f64, 0.9, -0.6] {
+        let scene = Scene {
+            objects: vec![
+                table(),
+                cuboid(
+                    2,
+                    [0.0, 0.0, 0.02],
+                    [0.11, 0.008, 0.02],
+                    yaw,
+                    [200, 160, 40],
+                ),
+            ],
+        };
+        let f = fixture(&scene);
+        let target = f.r.mask(2);
+        let input = GraspInput {
+            cloud: &f.cloud,
+            camera: &f.camera,
+            world_from_camera: f.pose,
+            target: &target,
+            up: Vector3::z(),
+        };
+        let grasps = AntipodalSampler::default().propose(&input).expect("grasps");
+        assert!(grasps.len() >= 3, "yaw {yaw}: {} grasps", grasps.len());
+        let along = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+        for g in grasps.iter().take(3) {
+            let askew = g.closing().dot(&along).abs().asin().to_degrees();
+            assert!(
+                askew < 12.0,
+                "yaw {yaw}: a top grasp closes {askew:.1} degrees askew"
+            );
+        }
+    }
+}
+
+#[test]
 fn an_object_wider_than_the_hand_gets_no_grasp() {
     let scene = Scene {
         objects: vec![
