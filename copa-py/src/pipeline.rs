@@ -719,6 +719,29 @@ fn execution_settings(seed: u64) -> ExecutionSettings {
     }
 }
 
+/// [`execution_settings`] with the trajectory timed at `velocity_scale` and
+/// `acceleration_scale` of the Panda's limits (each in (0, 1], as MoveIt's scaling factors).
+fn scaled_settings(
+    seed: u64,
+    velocity_scale: f64,
+    acceleration_scale: f64,
+) -> PyResult<ExecutionSettings> {
+    for (name, v) in [
+        ("velocity_scale", velocity_scale),
+        ("acceleration_scale", acceleration_scale),
+    ] {
+        if !(v > 0.0 && v <= 1.0) {
+            return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                "{name} must be in (0, 1] (a fraction of the Panda's limits), got {v}"
+            )));
+        }
+    }
+    let mut s = execution_settings(seed);
+    s.planner.velocity_scale = velocity_scale;
+    s.planner.acceleration_scale = acceleration_scale;
+    Ok(s)
+}
+
 fn views_arg(others: &Bound<'_, PyAny>) -> PyResult<Vec<View>> {
     let mut out = Vec::new();
     for item in others.try_iter()? {
@@ -819,9 +842,11 @@ fn motion(
 /// Plans the grasp: the arm from ``start`` (None: the Panda's ready pose) through ``pre-grasp``,
 /// ``grasp`` and ``lift`` on the collision world of ``camera`` (the grasp's camera) and
 /// ``others``. The hand may touch the grasped object until it closes at ``grasp``; points inside
-/// the robot's spheres at ``start`` are left out, as are the pixels of ``arm`` when given.
+/// the robot's spheres at ``start`` are left out, as are the pixels of ``arm`` when given. The
+/// trajectory is timed at ``velocity_scale`` and ``acceleration_scale`` of the Panda's limits.
 #[pyfunction]
-#[pyo3(signature = (camera, grasp, start = None, others = None, seed = 0, *, arm = None))]
+#[pyo3(signature = (camera, grasp, start = None, others = None, seed = 0, *, arm = None, velocity_scale = 1.0, acceleration_scale = 1.0))]
+#[allow(clippy::too_many_arguments)]
 fn plan_grasp(
     py: Python<'_>,
     camera: &PyCameraFrame,
@@ -830,14 +855,16 @@ fn plan_grasp(
     others: Option<&Bound<'_, PyAny>>,
     seed: u64,
     arm: Option<&Bound<'_, PyAny>>,
+    velocity_scale: f64,
+    acceleration_scale: f64,
 ) -> PyResult<PyExecution> {
+    let settings = scaled_settings(seed, velocity_scale, acceleration_scale)?;
     let robot = panda()?;
     let start = start
         .map(|s| joints_arg("start", s, robot.dof()))
         .transpose()?;
     let view = view_of(camera, arm)?;
     let others = others.map(views_arg).transpose()?.unwrap_or_default();
-    let settings = execution_settings(seed);
     let exec = py
         .detach(|| {
             closed_loop::plan_grasp(
@@ -862,7 +889,7 @@ fn plan_grasp(
 /// the robot's spheres and inside the held object's box at ``start`` (both padded) are left out
 /// of the collision world, as are the pixels of ``arm`` when given.
 #[pyfunction]
-#[pyo3(signature = (camera, grasp, motion, start, others = None, seed = 0, arm = None))]
+#[pyo3(signature = (camera, grasp, motion, start, others = None, seed = 0, arm = None, *, velocity_scale = 1.0, acceleration_scale = 1.0))]
 #[allow(clippy::too_many_arguments)]
 fn plan_motion(
     py: Python<'_>,
@@ -873,12 +900,14 @@ fn plan_motion(
     others: Option<&Bound<'_, PyAny>>,
     seed: u64,
     arm: Option<&Bound<'_, PyAny>>,
+    velocity_scale: f64,
+    acceleration_scale: f64,
 ) -> PyResult<PyExecution> {
+    let settings = scaled_settings(seed, velocity_scale, acceleration_scale)?;
     let robot = panda()?;
     let start = joints_arg("start", start, robot.dof())?;
     let view = view_of(camera, arm)?;
     let others = others.map(views_arg).transpose()?.unwrap_or_default();
-    let settings = execution_settings(seed);
     let exec = py
         .detach(|| {
             closed_loop::plan_motion(

@@ -140,6 +140,17 @@ def test_split_path_with_the_oracle(camera: copa.CameraFrame, parts, tmp_path: P
     np.testing.assert_allclose(after.hand_path[-1], target[:3, 3], atol=1e-3)
     np.testing.assert_allclose(panda.fk(after.configurations[-1][1]), target, atol=1e-4)
 
+    # Slower timing: the same path, taking longer, within the scaled limits.
+    slow = copa.plan_motion(camera, g, m, start=lift_q, seed=7, velocity_scale=0.5, acceleration_scale=0.25)
+    np.testing.assert_allclose(slow.positions[-1], after.positions[-1], atol=1e-9)
+    assert slow.times[-1] > 1.5 * after.times[-1], (slow.times[-1], after.times[-1])
+    # Franka's joint velocity limits (rad/s).
+    limits = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
+    assert np.all(np.abs(np.asarray(slow.velocities)) <= 0.5 * limits + 1e-6)
+    for bad in (0.0, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="velocity_scale"):
+            copa.plan_grasp(camera, g, seed=7, velocity_scale=bad)
+
     # The oracle's exchanges were recorded and replay to the same grasp.
     assert transcript.is_file()
     replayed = copa.grasp(copa.Vlm.open(f"replay:{transcript}"), INSTRUCTION, camera, settings)

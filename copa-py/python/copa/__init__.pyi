@@ -399,9 +399,12 @@ def plan_grasp(
     seed: int = 0,
     *,
     arm: Mask | None = None,
+    velocity_scale: float = 1.0,
+    acceleration_scale: float = 1.0,
 ) -> Execution:
     """start (None: the ready pose) -> pre-grasp -> grasp -> lift; the gripper closes at "grasp";
-    the robot's own points at ``start`` (and the pixels ``arm``) are left out."""
+    the robot's own points at ``start`` (and the pixels ``arm``) are left out. The trajectory is
+    timed at ``velocity_scale`` and ``acceleration_scale`` (in (0, 1]) of the Panda's limits."""
 
 def plan_motion(
     camera: CameraFrame,
@@ -411,9 +414,13 @@ def plan_motion(
     others: Sequence[CameraFrame] | None = None,
     seed: int = 0,
     arm: Mask | None = None,
+    *,
+    velocity_scale: float = 1.0,
+    acceleration_scale: float = 1.0,
 ) -> Execution:
     """From the current configuration through P1..PN with the object attached; the robot's and
-    the held object's own points are left out of the collision world."""
+    the held object's own points are left out of the collision world. Timed as in
+    ``plan_grasp``."""
 
 def run(
     vlm: Vlm,
