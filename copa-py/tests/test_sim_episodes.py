@@ -34,6 +34,13 @@ def _skip_without_pipeline(name: str) -> None:
         pytest.skip(f"copa lacks {', '.join(MISSING)}")
 
 
+#: Tasks whose first variation must succeed: the nail driven 5 mm, the book lifted off the
+#: scissors and set down aside, the button pressed with the stick, the eraser dropped into the open
+#: drawer, the glasses set on the shelf, the nuts swept; checked on the physics state after both
+#: trajectories were executed (seeded, so repeatable).
+MUST_SUCCEED = {"hammer", "scissors", "button", "eraser", "glasses", "sweep"}
+
+
 @pytest.mark.parametrize("task", list(TASKS))
 def test_closed_loop_episode_runs_to_an_outcome(task, tmp_path):
     _skip_without_pipeline(f"test_closed_loop_episode_runs_to_an_outcome[{task}]")
@@ -43,17 +50,16 @@ def test_closed_loop_episode_runs_to_an_outcome(task, tmp_path):
     assert o.success or o.stage in STAGES, f"{task}: {o.stage}: {o.message}"
     assert o.timings["load"] > 0 and o.timings["observe"] > 0
     assert (tmp_path / f"{task}-0-copa.png").is_file()
+    if task in MUST_SUCCEED:
+        assert o.success, f"{task}: {o.stage}: {o.message}"
+        assert o.stage is None and o.timings["execute_motion"] > 0
 
 
-@pytest.mark.parametrize(("task", "seed", "view"), [("scissors", 0, "grasp"), ("eraser", 4, "grasp"), ("glasses", 0, "grasp"), ("sweep", 0, "grasp"), ("scissors", 0, "after")])
-def test_episodes_that_succeed(task, seed, view):
-    _skip_without_pipeline(f"test_episodes_that_succeed[{task}-{seed}-{view}]")
-    # The book lifted off the scissors and set down aside, the eraser dropped into the open drawer,
-    # the glasses set on the shelf, the nuts swept: checked on the physics state after executing
-    # both trajectories (seeded, so repeatable), with the motion grounded on O0 and, for the book,
-    # on O1 too.
-    o = run_episode(task, seed, "copa", motion_view=view)
-    assert o.success, f"{task}: {o.stage}: {o.message}"
+def test_an_episode_grounded_on_the_view_after_the_grasp_succeeds():
+    _skip_without_pipeline("test_an_episode_grounded_on_the_view_after_the_grasp_succeeds")
+    # The book's motion grounded on O1 (the hand's measured pose) rather than on O0.
+    o = run_episode("scissors", 0, "copa", motion_view="after")
+    assert o.success, f"scissors: {o.stage}: {o.message}"
     assert o.stage is None and o.timings["execute_motion"] > 0
 
 

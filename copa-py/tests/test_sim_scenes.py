@@ -68,6 +68,12 @@ def test_position_control_holds_and_tracks():
     path = READY + np.outer(times / times[-1], goal - READY)
     world.follow(times, path, settle=0.5)
     assert np.max(np.abs(world.joints() - goal)) < 5e-3
+    # A fast move (about 2 rad/s on the wrist) is tracked without lagging behind: the reference
+    # velocity is fed forward.
+    back = np.linspace(0.0, 0.3, 31)
+    fast = goal + np.outer(back / back[-1], READY - goal) * np.array([1, 1, 1, 1, 1, 1, 2])
+    worst = world.follow(back, fast, settle=0.2)
+    assert worst < 0.03, f"lagged {worst:.3f} rad behind a fast move"
     # The fingers follow their command together (the URDF's mimic joint).
     world.set_gripper(0.01, 0.8)
     fingers = world.data.qpos[world.finger_qpos]
@@ -98,6 +104,21 @@ def test_scene_loads_steps_and_renders(task):
     assert var.grasp_part in parts, f"{task}: {var.grasp_part} not visible in {sorted(parts)}"
     for p in var.task_parts:
         assert p in parts, f"{task}: {p} not visible in {sorted(parts)}"
+    scene.close()
+
+
+@pytest.mark.parametrize("task, body, joint, travel", [("hammer", "nail", "nail_slide", -0.005), ("button", "button_cap", "button_press", -0.006)])
+def test_mounted_parts_give_way_when_pushed(task, body, joint, travel):
+    # The nail and the button's cap sit on their block and base; pushed down hard enough they
+    # move (their mount does not hold them up).
+    scene = load(task, 0, cameras=SMALL)
+    world = scene.world
+    world.hold(0.2)
+    assert world.joint_value(joint) > travel
+    b = world.model.body(body).id
+    world.data.xfrc_applied[b, 2] = -60.0
+    world.hold(0.5)
+    assert world.joint_value(joint) <= travel, f"{task}: {joint} at {world.joint_value(joint):.4f} under 60 N"
     scene.close()
 
 

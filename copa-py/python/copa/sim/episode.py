@@ -69,7 +69,7 @@ def load(task: str, seed: int, cameras: list[CameraSpec] | None = None, robot_di
     """
     var = task_defs.variation(task, seed)
     cams = cameras or default_cameras()
-    world = World(mjcf(var.objects_xml(), cams, robot_dir), cams)
+    world = World(mjcf(var.objects_xml(), cams, robot_dir, contact=var.contact_xml()), cams)
     world.reset(READY, OPEN)
     world.hold(0.4)
     return Scene(var, world)

@@ -300,7 +300,7 @@ def panda_mjcf_body(urdf_path: str | Path, spheres_path: str | Path, base_pos=(0
       <geom contype="2" conaffinity="1" group="1" friction="0.8 0.01 0.001" solref="0.004 1"/>
     </default>
     <default class="pad">
-      <geom contype="2" conaffinity="1" group="1" friction="1.5 0.02 0.002" condim="4" solref="0.004 1"
+      <geom contype="2" conaffinity="1" group="1" friction="1.5 0.05 0.002" condim="4" solref="0.004 1"
             solimp="0.95 0.99 0.001"/>
     </default>"""
     root = urdf.chain("panda_link0", "panda_link1")[0].parent
@@ -319,7 +319,7 @@ def panda_mjcf_body(urdf_path: str | Path, spheres_path: str | Path, base_pos=(0
         j = urdf.joint(name)
         acts.append(
             f'  <position name="act_{name}" joint="{name}" kp="5000" kv="40" '
-            f'ctrlrange="{j.lower} {j.upper}" forcerange="-40 40"/>'
+            f'ctrlrange="{j.lower} {j.upper}" forcerange="-70 70"/>'
         )
     acts.append("</actuator>")
     mimic = urdf.joint(FINGER_JOINTS[1]).mimic or FINGER_JOINTS[0]

@@ -120,6 +120,23 @@ class Variation:
         counter: dict[str, int] = {}
         return "\n".join(b.xml(counter) for b in self.bodies)
 
+    def contact_xml(self) -> str:
+        """Contact exclusions: a part on a joint (a nail, a button's cap, a drawer) does not
+        collide with the body it is mounted in; its joint and range hold it there. (A fixed body
+        is welded to the world, where MuJoCo's parent filter does not apply, so the nail would
+        stand on its block and the cap on its base.)"""
+        out = []
+
+        def walk(b: Body) -> None:
+            for c in b.children:
+                if c.joint:
+                    out.append(f'<exclude body1="{b.name}" body2="{c.name}"/>')
+                walk(c)
+
+        for b in self.bodies:
+            walk(b)
+        return "\n".join(out)
+
 
 def _box(part, half, pos=(0, 0, 0), rgba=PALETTE["grey"], **kw) -> Geom:
     return Geom(part, "box", tuple(half), tuple(pos), rgba, **kw)

@@ -95,8 +95,11 @@ def find_robot_dir() -> Path:
     )
 
 
-def mjcf(objects_xml: str, cameras: list[CameraSpec], robot_dir: Path | None = None, assets: str = "") -> str:
-    """The whole world as MJCF text: options, table, lights, cameras, robot, ``objects_xml``."""
+def mjcf(
+    objects_xml: str, cameras: list[CameraSpec], robot_dir: Path | None = None, assets: str = "", contact: str = ""
+) -> str:
+    """The whole world as MJCF text: options, table, lights, cameras, robot, ``objects_xml`` and
+    the ``contact`` section's pairs and exclusions."""
     robot_dir = robot_dir or find_robot_dir()
     default, body, actuators = panda_mjcf_body(robot_dir / "panda.urdf", robot_dir / "collision_spheres.json")
     width = max(c.width for c in cameras)
@@ -135,6 +138,7 @@ def mjcf(objects_xml: str, cameras: list[CameraSpec], robot_dir: Path | None = N
     {body}
     {objects_xml}
   </worldbody>
+  <contact>{contact}</contact>
   {actuators}
 </mujoco>
 """
@@ -240,9 +244,12 @@ class World:
         self.hold(seconds)
 
     def follow(self, times: np.ndarray, positions: np.ndarray, settle: float = 0.3) -> float:
-        """Tracks a joint trajectory with the position actuators: the command is the trajectory
-        linearly interpolated at the physics time, then the last point is held for ``settle``
-        seconds. Returns the largest joint tracking error (rad) seen at the trajectory's points.
+        """Tracks a joint trajectory with the position actuators: the reference is the trajectory
+        linearly interpolated at the physics time, with its velocity fed forward (a position
+        actuator's force is ``kp (ctrl - q) - kv qdot``, so the command leads the reference by
+        ``kv / kp`` times the reference velocity: a PD law on position and velocity, which does
+        not lag behind a moving reference), then the last point is held for ``settle`` seconds.
+        Returns the largest joint tracking error (rad) seen along the way.
         """
         times = np.asarray(times, float)
         positions = np.asarray(positions, float)
@@ -251,13 +258,24 @@ class World:
         dt = self.model.opt.timestep
         t0 = times[0]
         steps = int(math.ceil((times[-1] - t0) / dt))
+        if len(times) > 1:
+            span = np.maximum(np.diff(times), 1e-9)[:, None]
+            slopes = np.diff(positions, axis=0) / span
+        else:
+            slopes = np.zeros((1, positions.shape[1]))
+        lead = np.asarray(self.model.actuator_biasprm[self.arm_act, 2], float) / np.maximum(
+            np.asarray(self.model.actuator_gainprm[self.arm_act, 0], float), 1e-9
+        )
         worst = 0.0
         for k in range(steps + 1):
             t = t0 + k * dt
-            cmd = np.array([np.interp(t, times, positions[:, j]) for j in range(7)])
-            self.data.ctrl[self.arm_act] = cmd
+            ref = np.array([np.interp(t, times, positions[:, j]) for j in range(7)])
+            seg = min(max(int(np.searchsorted(times, t, side="right")) - 1, 0), len(slopes) - 1)
+            vel = slopes[seg] if t < times[-1] else np.zeros(7)
+            # biasprm[2] is -kv: the lead kv / kp is its negation over the gain.
+            self.data.ctrl[self.arm_act] = ref - lead * vel
             self.step()
-            worst = max(worst, float(np.max(np.abs(self.joints() - cmd))))
+            worst = max(worst, float(np.max(np.abs(self.joints() - ref))))
         self.data.ctrl[self.arm_act] = positions[-1]
         self.hold(settle)
         return worst
