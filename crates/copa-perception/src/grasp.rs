@@ -358,7 +358,9 @@ impl Default for AntipodalSettings {
             min_points_between: 20,
             depths: vec![0.025, 0.015, 0.008],
             closing_angles: vec![0.0, 0.5, -0.5],
-            max_tilt: 35f64.to_radians(),
+            // Up to side grasps on vertical faces (a drawer's handle, from the front), with
+            // half a degree for the normals' noise; the approach term ranks them below top grasps.
+            max_tilt: 90.5f64.to_radians(),
             neighbourhood: 0.06,
             collision_stride: 1,
             max_grasps: 50,
@@ -619,15 +621,27 @@ impl AntipodalSampler {
         let s = &self.settings;
         let hand = &s.hand;
         let fw = hand.finger_width / 2.0;
-        // Object extent in the finger slab, in the rotated frame centred at the seed.
-        let (mut ymin, mut ymax, mut top) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY);
+        // Object extent in the finger slab, in the rotated frame centred at the seed, over the
+        // depth the fingertips reach past the nearest point (what lies deeper, such as a drawer's
+        // front behind its handle, is not between the fingers; the collision checks see it).
         let rt = rot.transpose();
+        let top = local
+            .pts
+            .iter()
+            .map(|(_, q)| rt * (q - p))
+            .filter(|d| d.x.abs() <= fw)
+            .map(|d| d.z)
+            .fold(f64::INFINITY, f64::min);
+        if !top.is_finite() {
+            return None;
+        }
+        let reach = top + s.depths.iter().copied().fold(0.0, f64::max) + s.clearance;
+        let (mut ymin, mut ymax) = (f64::INFINITY, f64::NEG_INFINITY);
         for (_, q) in &local.pts {
             let d = rt * (q - p);
-            if d.x.abs() <= fw {
+            if d.x.abs() <= fw && d.z <= reach {
                 ymin = ymin.min(d.y);
                 ymax = ymax.max(d.y);
-                top = top.min(d.z);
             }
         }
         if !ymin.is_finite() {

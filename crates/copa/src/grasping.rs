@@ -1,7 +1,7 @@
 //! Task-oriented grasping, `P0 = f(instruction, O0)`: the VLM picks the object on a Set-of-Mark
 //! image of the view, then the part on a marked crop of that object; grasps proposed on the
 //! object are kept when their centre falls inside the part (the mask dilated when fewer than five
-//! survive), and the best one is the grasp pose P0.
+//! survive; proposed on the part itself when none does), and the best one is the grasp pose P0.
 
 use std::time::Instant;
 
@@ -92,7 +92,8 @@ pub struct GraspOutcome {
     pub table: Option<Table>,
     /// The grasp P0.
     pub grasp: Grasp,
-    /// Every grasp proposed on the object, best first.
+    /// Every grasp proposed on the object (and on the part, when none of those fell inside
+    /// it), best first.
     pub candidates: Vec<Grasp>,
     /// How many candidates fell inside the part (after the dilations).
     pub kept: usize,
@@ -247,22 +248,39 @@ pub fn task_oriented_grasp<V: Vlm>(
     let sampler = AntipodalSampler::new(settings.sampler.clone())
         .map_err(|e| PipelineError::component(Stage::GraspProposal, e))?;
     let up = table_up(objects.scene.table.as_ref());
-    let candidates = sampler
-        .propose(&GraspInput {
-            cloud: &view.cloud,
-            camera: &view.camera,
-            world_from_camera: view.world_from_camera,
-            target: &mark.mask,
-            up,
-        })
-        .map_err(|e| PipelineError::component(Stage::GraspProposal, e))?;
-    let selection = filter_by_mask(
-        &candidates,
-        &part_mask,
-        &view.camera,
-        &view.world_from_camera,
-        &settings.filter,
-    );
+    let propose_on = |target: &Mask| {
+        sampler
+            .propose(&GraspInput {
+                cloud: &view.cloud,
+                camera: &view.camera,
+                world_from_camera: view.world_from_camera,
+                target,
+                up,
+            })
+            .map_err(|e| PipelineError::component(Stage::GraspProposal, e))
+    };
+    let mut candidates = propose_on(&mark.mask)?;
+    let filter = |candidates: &[Grasp]| {
+        filter_by_mask(
+            candidates,
+            &part_mask,
+            &view.camera,
+            &view.world_from_camera,
+            &settings.filter,
+        )
+    };
+    let mut selection = filter(&candidates);
+    if selection.best.is_none() && part_mask.count() > 0 {
+        // A small part of a large object (a drawer's handle) may get no seed point of the
+        // object's samples, or only grasps that close across more than the part: propose on the
+        // part itself (what lies around it is still checked for collisions).
+        let mut on_part = propose_on(&part_mask)?;
+        if !on_part.is_empty() {
+            candidates.append(&mut on_part);
+            candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
+            selection = filter(&candidates);
+        }
+    }
     let part_name = format!("object {object}, part {part}");
     let Some(best) = selection.best else {
         return Err(PipelineError::NoGrasp {

@@ -167,6 +167,35 @@ fn hammer_the_nail_end_to_end() {
 }
 
 #[test]
+fn a_part_the_object_samples_miss_still_gets_a_grasp_proposed_on_it() {
+    // One seed point per proposal: on the whole hammer it often lands where no grasp inside the
+    // handle comes of it; the proposal on the handle itself then finds one.
+    let view = view();
+    for seed in 0..11 {
+        let mut settings = PipelineSettings::seeded(seed);
+        settings.grasp.sampler.samples = 1;
+        // Take the part as it is (no dilation to gather survivors).
+        settings.grasp.filter.min_survivors = 1;
+        settings.grasp.filter.max_dilations = 0;
+        let vlm = oracle(&view, &settings.grasp, truth(), hammer_task()).expect("oracle");
+        let vlm = Blocking::new(vlm).expect("runtime");
+        let mut trace = copa::Trace::default();
+        let g =
+            copa::task_oriented_grasp(&vlm, "hammer the nail", &view, &settings.grasp, &mut trace)
+                .unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+        let px = view
+            .camera
+            .project(&(view.world_from_camera.inverse() * g.grasp.centre()))
+            .expect("grasp in front of the camera");
+        assert!(
+            g.part_mask
+                .get_signed(px.x.round() as i64, px.y.round() as i64),
+            "seed {seed}: grasp centre off the chosen part"
+        );
+    }
+}
+
+#[test]
 fn same_seed_same_plan() {
     let view = view();
     let settings = PipelineSettings::seeded(3);
