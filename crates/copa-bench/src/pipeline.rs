@@ -7,8 +7,9 @@
 //! (`grasp-proposal`), task-part grounding (`task-parts`), part modelling, the constraint
 //! question (`constraints`), the SE(3) solve and actions (`solve`), IK of every pose (`ik`) and
 //! RRT-Connect with the grasped object attached, shortcutting, timing and the final check
-//! (`planning`). It goes through [`copa::run_capture`], as `copa run` does, over every camera
-//! of the capture. `--runs N` (default 20) repetitions; medians are reported. There is no peer:
+//! (`planning`). It goes through [`copa::closed_loop::run_capture`], as `copa run` does, over
+//! every camera of the capture. `--runs N` (default 20) repetitions; medians are reported. There
+//! is no peer:
 //! the reference implementation calls SAM, GraspNet and a hosted model at every stage and
 //! publishes no timings to compare with.
 
