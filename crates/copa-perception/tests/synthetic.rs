@@ -31,6 +31,17 @@ struct Fixture {
 }
 
 impl Fixture {
+    /// Grasp proposal on `target`'s pixels, the table's normal up.
+    fn grasp_input<'a>(&'a self, target: &'a Mask) -> GraspInput<'a> {
+        GraspInput {
+            cloud: &self.cloud,
+            camera: &self.camera,
+            world_from_camera: self.pose,
+            target,
+            up: Vector3::z(),
+        }
+    }
+
     fn input(&self) -> SceneInput<'_> {
         SceneInput {
             rgb: &self.rgb,
@@ -266,13 +277,7 @@ fn antipodal_grasps_are_collision_free_and_close_on_the_object() {
         } else {
             f.r.mask(label)
         };
-        let input = GraspInput {
-            cloud: &f.cloud,
-            camera: &f.camera,
-            world_from_camera: f.pose,
-            target: &target,
-            up: Vector3::z(),
-        };
+        let input = f.grasp_input(&target);
         let grasps = sampler.propose(&input).expect("grasps");
         assert!(!grasps.is_empty(), "no grasp on object {label}");
         assert!(grasps.windows(2).all(|w| w[0].score >= w[1].score));
@@ -290,13 +295,7 @@ fn antipodal_grasps_are_collision_free_and_close_on_the_object() {
     }
     // Same seed, same grasps.
     let target = f.r.mask(3);
-    let input = GraspInput {
-        cloud: &f.cloud,
-        camera: &f.camera,
-        world_from_camera: f.pose,
-        target: &target,
-        up: Vector3::z(),
-    };
+    let input = f.grasp_input(&target);
     assert_eq!(
         sampler.propose(&input).expect("a"),
         sampler.propose(&input).expect("b")
@@ -322,14 +321,9 @@ fn the_best_grasps_on_a_stick_close_square_across_it() {
         };
         let f = fixture(&scene);
         let target = f.r.mask(2);
-        let input = GraspInput {
-            cloud: &f.cloud,
-            camera: &f.camera,
-            world_from_camera: f.pose,
-            target: &target,
-            up: Vector3::z(),
-        };
-        let grasps = AntipodalSampler::default().propose(&input).expect("grasps");
+        let grasps = AntipodalSampler::default()
+            .propose(&f.grasp_input(&target))
+            .expect("grasps");
         assert!(grasps.len() >= 3, "yaw {yaw}: {} grasps", grasps.len());
         let along = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
         for g in grasps.iter().take(3) {
@@ -352,14 +346,9 @@ fn an_object_wider_than_the_hand_gets_no_grasp() {
     };
     let f = fixture(&scene);
     let target = f.r.mask(2);
-    let input = GraspInput {
-        cloud: &f.cloud,
-        camera: &f.camera,
-        world_from_camera: f.pose,
-        target: &target,
-        up: Vector3::z(),
-    };
-    let grasps = AntipodalSampler::default().propose(&input).expect("grasps");
+    let grasps = AntipodalSampler::default()
+        .propose(&f.grasp_input(&target))
+        .expect("grasps");
     assert!(grasps.is_empty(), "{} grasps on an 18 cm box", grasps.len());
 }
 

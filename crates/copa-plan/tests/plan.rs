@@ -18,6 +18,17 @@ fn panda() -> RobotCollision {
     RobotCollision::panda().expect("the shipped Panda loads")
 }
 
+/// A configuration drawn uniformly within the joint limits of the checker's robot.
+fn random_config(checker: &Checker, rng: &mut impl Rng) -> Vec<f64> {
+    let chain = checker.robot().chain();
+    chain
+        .lower()
+        .iter()
+        .zip(chain.upper())
+        .map(|(l, u)| l + rng.random::<f64>() * (u - l))
+        .collect()
+}
+
 /// A wall in front of the robot between two configurations on either side of it.
 fn wall_problem() -> (Checker, Vec<f64>, Vec<f64>) {
     let mut world = World::new();
@@ -59,15 +70,9 @@ fn shipped_panda_has_geometry_and_self_pairs() {
     assert!(checker.is_valid(&READY));
     assert_eq!(checker.check(&READY), Validity::Valid);
     // Some seeded random configurations fold the arm onto itself; they are named as such.
-    let chain = checker.robot().chain().clone();
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(5);
     let found = (0..2000).find_map(|_| {
-        let q: Vec<f64> = chain
-            .lower()
-            .iter()
-            .zip(chain.upper())
-            .map(|(l, u)| l + rng.random::<f64>() * (u - l))
-            .collect();
+        let q = random_config(&checker, &mut rng);
         match checker.check(&q) {
             Validity::Collision { contacts } => Some((q, contacts)),
             _ => None,
@@ -466,17 +471,11 @@ fn mixed_world() -> World {
 #[test]
 fn fast_check_never_says_free_when_the_exact_check_collides() {
     let checker = Checker::new(mixed_world(), panda());
-    let chain = checker.robot().chain().clone();
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(11);
     let (mut exact_hits, mut agree) = (0, 0);
     let n = 300;
     for _ in 0..n {
-        let q: Vec<f64> = chain
-            .lower()
-            .iter()
-            .zip(chain.upper())
-            .map(|(l, u)| l + rng.random::<f64>() * (u - l))
-            .collect();
+        let q = random_config(&checker, &mut rng);
         let fast = checker.is_valid(&q);
         let exact = checker.check_exact(&q);
         if !exact.is_valid() {
@@ -534,7 +533,6 @@ fn held_cells_are_checked_as_exactly_as_parry_checks_them() {
             touch_links: vec!["panda_leftfinger".into(), "panda_rightfinger".into()],
         })
         .expect("attach");
-    let chain = checker.robot().chain().clone();
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(23);
     let held = |v: &Validity| match v {
         Validity::Collision { contacts } => contacts
@@ -547,12 +545,7 @@ fn held_cells_are_checked_as_exactly_as_parry_checks_them() {
     let (mut touching, mut same) = (0, 0);
     let n = 600;
     for _ in 0..n {
-        let q: Vec<f64> = chain
-            .lower()
-            .iter()
-            .zip(chain.upper())
-            .map(|(l, u)| l + rng.random::<f64>() * (u - l))
-            .collect();
+        let q = random_config(&checker, &mut rng);
         let exact = held(&checker.check_exact(&q));
         let fast = held(&checker.check(&q));
         if !exact.is_empty() {
@@ -636,12 +629,7 @@ fn swept_motions_are_free_between_their_samples() {
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(21);
     let (mut proven, mut tried, mut sampled_only) = (0, 0, 0);
     while tried < 150 {
-        let a: Vec<f64> = chain
-            .lower()
-            .iter()
-            .zip(chain.upper())
-            .map(|(l, u)| l + rng.random::<f64>() * (u - l))
-            .collect();
+        let a = random_config(&checker, &mut rng);
         if !checker.is_valid(&a) {
             continue;
         }
