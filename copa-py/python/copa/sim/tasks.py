@@ -499,7 +499,7 @@ def eraser(seed: int) -> Variation:
 2. Point {{eraser.id}} is inside the box from {_above(dx, dy, 0.17, 0.19, 0.02)}.
 <End Constraint>
 <Start Subsequent Actions>
-1. Move down 4 cm.
+1. Move down 2 cm.
 2. Open the gripper.
 <End Subsequent Actions>"""
 
