@@ -108,10 +108,15 @@ def _call(stage: str, fn, *args, **kwargs):
         raise _Failed(_stage_of(e, stage), f"{type(e).__name__}: {e}") from None
 
 
-def execute(world: World, execution, tracking_limit: float = 0.25) -> float:
+#: The lift is left out when the motion's first pose is this close to the grasp (m).
+LIFT_SKIP = 0.02
+
+
+def execute(world: World, execution, tracking_limit: float = 0.25, upto: str | None = None) -> float:
     """Runs an ``copa.Execution`` in the physics: tracks its trajectory with the position
     actuators, and at every named configuration switches the gripper to the state the plan gives
-    after it. Returns the worst tracking error (rad); raises a failure at stage ``execution`` when
+    after it; with ``upto``, stops once the configuration of that name is reached and its gripper
+    switched. Returns the worst tracking error (rad); raises a failure at stage ``execution`` when
     it exceeds ``tracking_limit`` at a configuration.
     """
     times = np.asarray(execution.times, float)
@@ -121,11 +126,13 @@ def execute(world: World, execution, tracking_limit: float = 0.25) -> float:
     # Where each named configuration is reached along the trajectory.
     cuts: list[tuple[int, str]] = []
     start = 0
-    for _name, q, gripper in execution.configurations:
+    for name, q, gripper in execution.configurations:
         d = np.linalg.norm(positions[start:] - np.asarray(q, float), axis=1)
         k = start + int(np.argmin(d))
         cuts.append((k, gripper))
         start = k
+        if name == upto:
+            break
     worst = 0.0
     begin = 0
     for k, gripper in cuts:
@@ -139,7 +146,7 @@ def execute(world: World, execution, tracking_limit: float = 0.25) -> float:
         if abs(current - want) > 1e-9:
             world.set_gripper(want, 0.6)
         begin = k
-    if begin < len(times) - 1:
+    if upto is None and begin < len(times) - 1:
         worst = max(worst, world.follow(times[begin:], positions[begin:], settle=0.3))
     return worst
 
@@ -242,11 +249,22 @@ def run_episode(
             "planning", copa.plan_grasp, cam0, grasp, start=world.joints(), others=others if fuse_cameras else [], seed=seed
         )
         outcome.timings["plan_grasp"] = time.perf_counter() - t
-        t = time.perf_counter()
-        execute(world, plan)
-        outcome.timings["execute_grasp"] = time.perf_counter() - t
         # The grasp executed (a fall-back candidate when the chosen one was out of reach).
         grasp = getattr(plan, "grasp", None) or grasp
+        motion = None
+        upto = None
+        if motion_view == "grasp":
+            # Grounded on O0 with the grasp applied, the motion is known before the grasp is
+            # executed: when its first pose keeps the hand where it grasps (a drawer pulled, a
+            # handle turned), the lift is left out, which would pull the fingers off a fixed part.
+            t = time.perf_counter()
+            motion = _call("constraints", copa.motion, vlm0, instruction, cam0, grasp, settings, same_view=True)
+            outcome.timings["motion"] = time.perf_counter() - t
+            if motion.steps and np.linalg.norm(motion.steps[0][1][:3, 3] - grasp.world_from_hand[:3, 3]) < LIFT_SKIP:
+                upto = "grasp"
+        t = time.perf_counter()
+        execute(world, plan, upto=upto)
+        outcome.timings["execute_grasp"] = time.perf_counter() - t
 
         # O1: observe again with the object in the hand, plan and execute the motion.
         t = time.perf_counter()
@@ -259,13 +277,11 @@ def run_episode(
         if not vlm_spec and motion_view != "grasp":
             vlm = _call("task-parts", _oracle, copa, cam1, ids1, world, var, settings, None, arm)
         outcome.timings["observe_after"] = time.perf_counter() - t
-        t = time.perf_counter()
-        if motion_view == "grasp":
-            motion = _call("constraints", copa.motion, vlm0, instruction, cam0, grasp, settings, same_view=True)
-        else:
+        if motion is None:
+            t = time.perf_counter()
             kw = _hand_argument(copa.motion, world.tcp())
             motion = _call("constraints", copa.motion, vlm, instruction, cam1, grasp, settings, arm=arm, **kw)
-        outcome.timings["motion"] = time.perf_counter() - t
+            outcome.timings["motion"] = time.perf_counter() - t
         t = time.perf_counter()
         plan2 = _call(
             "planning", copa.plan_motion, cam1, grasp, motion, start=world.joints(), others=others1 if fuse_cameras else [], seed=seed, arm=arm
