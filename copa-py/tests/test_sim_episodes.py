@@ -55,6 +55,14 @@ def test_closed_loop_episode_runs_to_an_outcome(task, tmp_path):
         assert o.stage is None and o.timings["execute_motion"] > 0
 
 
+def test_a_drawer_is_pulled_by_its_handle_without_a_lift():
+    _skip_without_pipeline("test_a_drawer_is_pulled_by_its_handle_without_a_lift")
+    # The first pose keeps the hand at the handle, so the lift (which would pull the fingers off
+    # the fixed handle) is left out and the pull opens the drawer 8 cm or more.
+    o = run_episode("drawer", 1, "copa")
+    assert o.success, f"drawer: {o.stage}: {o.message}"
+
+
 def test_an_episode_grounded_on_the_view_after_the_grasp_succeeds():
     _skip_without_pipeline("test_an_episode_grounded_on_the_view_after_the_grasp_succeeds")
     # The book's motion grounded on O1 (the hand's measured pose) rather than on O0.
