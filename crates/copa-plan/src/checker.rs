@@ -883,25 +883,12 @@ impl Checker {
     /// Whether links `i` and `j` touch, the spheres of `j` grown by `pad` metres.
     #[inline]
     fn links_touch(&self, i: usize, j: usize, poses: &[Pose32], pad: f32) -> bool {
-        self.links_touch_tight(i, j, poses, pad, || pad)
+        self.links_touch_upto(i, j, poses, pad, || pad, f32::INFINITY)
     }
 
     /// [`Checker::links_touch`] with the bounds grown by `loose` and, once they touch, the
-    /// spheres by `tight()` (which must not exceed `loose`).
-    #[inline]
-    fn links_touch_tight(
-        &self,
-        i: usize,
-        j: usize,
-        poses: &[Pose32],
-        loose: f32,
-        tight: impl FnOnce() -> f32,
-    ) -> bool {
-        self.links_touch_upto(i, j, poses, loose, tight, f32::INFINITY)
-    }
-
-    /// [`Checker::links_touch_tight`] that stops at the groups when the growth exceeds
-    /// `coarse_above` (touching groups count as a contact).
+    /// spheres by `tight()` (which must not exceed `loose`); it stops at the groups when the
+    /// growth exceeds `coarse_above` (touching groups count as a contact).
     #[inline]
     fn links_touch_upto(
         &self,
@@ -1190,9 +1177,14 @@ impl Checker {
                     self.robot.links[j].chain_link,
                 );
                 let (up, down) = if ci <= cj { (ci, j) } else { (cj, i) };
-                self.links_touch_tight(i, j, poses, pad, || {
-                    self.tight_pad_from(down, poses, pads, w, up)
-                })
+                self.links_touch_upto(
+                    i,
+                    j,
+                    poses,
+                    pad,
+                    || self.tight_pad_from(down, poses, pads, w, up),
+                    f32::INFINITY,
+                )
             } else {
                 self.links_touch(i, j, poses, pad)
             };
