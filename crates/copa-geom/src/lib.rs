@@ -36,6 +36,7 @@ pub mod hull;
 pub mod lie;
 pub mod mask;
 pub mod part;
+pub mod register;
 pub mod synthetic;
 
 pub use error::GeomError;
