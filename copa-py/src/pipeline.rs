@@ -297,6 +297,18 @@ impl PyGrasp {
         pose_out(py, &self.outcome.lift)
     }
 
+    /// The same grasp for an object held ``in_hand`` (4x4) away from where the grasp put it
+    /// (``Hold.in_hand``): its hand poses moved so that the held object the planner attaches
+    /// sits as measured.
+    fn held_moved(&self, in_hand: &Bound<'_, PyAny>) -> PyResult<PyGrasp> {
+        let d = crate::pose("in_hand", &crate::capture::f64_2d("in_hand", in_hand)?)?;
+        Ok(PyGrasp {
+            outcome: self.outcome.held_moved(&d),
+            view: self.view.clone(),
+            trace: self.trace.clone(),
+        })
+    }
+
     /// Opening between the finger pads, metres.
     #[getter]
     fn width(&self) -> f64 {
@@ -473,6 +485,17 @@ impl PyMotion {
             out.append(d)?;
         }
         Ok(out)
+    }
+
+    /// The same motion for an object held ``in_hand`` (4x4, ``Hold.in_hand``) away from where
+    /// the grasp put it: every hand pose moved so that the object, held as it is, reaches the
+    /// poses solved for it.
+    fn held_moved(&self, in_hand: &Bound<'_, PyAny>) -> PyResult<PyMotion> {
+        let d = crate::pose("in_hand", &crate::capture::f64_2d("in_hand", in_hand)?)?;
+        Ok(PyMotion {
+            outcome: self.outcome.held_moved(&d),
+            trace: self.trace.clone(),
+        })
     }
 
     /// Writes the images the motion stage drew into ``dir``.
@@ -1038,6 +1061,126 @@ fn run(
 }
 
 /// Adds the pipeline classes and functions.
+/// How the grasped object sits in the hand, measured by :func:`measure_hold`.
+#[pyclass(name = "Hold", module = "copa._native", frozen)]
+pub(crate) struct PyHold {
+    hold: copa::hold::Hold,
+}
+
+#[pymethods]
+impl PyHold {
+    /// The object's move in the hand frame, 4x4: ``hand_from_object = in_hand @
+    /// hand_from_object_assumed`` (the identity for a rigid grasp).
+    #[getter]
+    fn in_hand<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        pose_out(py, &self.hold.in_hand)
+    }
+
+    /// How far the object moved in the hand, metres.
+    #[getter]
+    fn shift(&self) -> f64 {
+        self.hold.shift()
+    }
+
+    /// How far it turned in the hand, radians.
+    #[getter]
+    fn turn(&self) -> f64 {
+        self.hold.turn()
+    }
+
+    /// Root mean square point-to-plane distance of the registration, metres.
+    #[getter]
+    fn rms(&self) -> f64 {
+        self.hold.registration.rms
+    }
+
+    /// The share of the object's points the registration paired.
+    #[getter]
+    fn inlier_fraction(&self) -> f64 {
+        self.hold.registration.inlier_fraction
+    }
+
+    /// Registration iterations run.
+    #[getter]
+    fn iterations(&self) -> usize {
+        self.hold.registration.iterations
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Hold(shift {:.1} mm, turn {:.2} deg, rms {:.1} mm, {:.0}% paired)",
+            1e3 * self.hold.shift(),
+            self.hold.turn().to_degrees(),
+            1e3 * self.hold.registration.rms,
+            100.0 * self.hold.registration.inlier_fraction
+        )
+    }
+}
+
+/// Measures how the object ``grasp`` holds sits in the hand, from ``camera``, a view taken with
+/// the hand at ``hand`` (the TCP pose, 4x4) and the object in it: the grasp view's points of the
+/// object, moved as a rigid grasp moves them, registered to the points ``camera`` and
+/// ``others`` see around them (the robot's pixels ``arm`` left out). The answer is trusted when
+/// the registration pairs at least ``min_fraction`` of the object's points, leaves them at most
+/// ``max_rms`` metres apart (root mean square) and moves the object at most ``max_shift`` metres
+/// and ``max_turn`` radians in the hand. Raises ``PipelineError`` (stage
+/// ``modelling``) when the object is not seen well enough or the answer is not trusted, and
+/// ``ValueError`` for a limit out of range.
+#[pyfunction]
+#[pyo3(signature = (grasp, camera, hand, *, arm = None, others = None, min_fraction = None, max_rms = None, max_shift = None, max_turn = None))]
+#[allow(clippy::too_many_arguments)]
+fn measure_hold(
+    py: Python<'_>,
+    grasp: &PyGrasp,
+    camera: &PyCameraFrame,
+    hand: &Bound<'_, PyAny>,
+    arm: Option<&Bound<'_, PyAny>>,
+    others: Option<&Bound<'_, PyAny>>,
+    min_fraction: Option<f64>,
+    max_rms: Option<f64>,
+    max_shift: Option<f64>,
+    max_turn: Option<f64>,
+) -> PyResult<PyHold> {
+    let mut settings = copa::hold::HoldSettings::default();
+    for (name, value, slot, upper) in [
+        (
+            "min_fraction",
+            min_fraction,
+            &mut settings.min_fraction,
+            1.0,
+        ),
+        ("max_rms", max_rms, &mut settings.max_rms, f64::INFINITY),
+        (
+            "max_shift",
+            max_shift,
+            &mut settings.max_shift,
+            f64::INFINITY,
+        ),
+        (
+            "max_turn",
+            max_turn,
+            &mut settings.max_turn,
+            std::f64::consts::PI,
+        ),
+    ] {
+        if let Some(v) = value {
+            if !(v.is_finite() && v > 0.0 && v <= upper) {
+                return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                    "{name} = {v}: must be in (0, {upper}]"
+                )));
+            }
+            *slot = v;
+        }
+    }
+    let hand = crate::pose("hand", &crate::capture::f64_2d("hand", hand)?)?;
+    let others = others.map(views_arg).transpose()?.unwrap_or_default();
+    let view = view_of(camera, arm)?.with_others(others);
+    let hold = py
+        .detach(|| copa::hold::measure_hold(&grasp.view, &grasp.outcome, &view, &hand, &settings))
+        .map_err(|e| pipeline_error(&e))?;
+    Ok(PyHold { hold })
+}
+
 pub(crate) fn add(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyVlm>()?;
     m.add_class::<PyOracleTask>()?;
@@ -1046,6 +1189,8 @@ pub(crate) fn add(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyMotion>()?;
     m.add_class::<PyExecution>()?;
     m.add_class::<PyRunResult>()?;
+    m.add_class::<PyHold>()?;
+    m.add_function(wrap_pyfunction!(measure_hold, m)?)?;
     m.add_function(wrap_pyfunction!(grasp, m)?)?;
     m.add_function(wrap_pyfunction!(motion, m)?)?;
     m.add_function(wrap_pyfunction!(plan_grasp, m)?)?;

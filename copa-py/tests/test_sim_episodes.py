@@ -36,9 +36,9 @@ def _skip_without_pipeline(name: str) -> None:
 
 #: Tasks whose first variation must succeed: the nail driven 5 mm, the book lifted off the
 #: scissors and set down aside, the button pressed with the stick, the eraser dropped into the open
-#: drawer, the glasses set on the shelf, the nuts swept; checked on the physics state after both
-#: trajectories were executed (seeded, so repeatable).
-MUST_SUCCEED = {"hammer", "scissors", "button", "eraser", "glasses", "sweep"}
+#: drawer, the glasses set on the shelf, the spoon's bowl in the cup, the nuts swept; checked on the
+#: physics state after both trajectories were executed (seeded, so repeatable).
+MUST_SUCCEED = {"hammer", "scissors", "button", "eraser", "glasses", "spoon", "sweep"}
 
 
 @pytest.mark.parametrize("task", list(TASKS))
@@ -97,6 +97,52 @@ def test_the_grasp_executed_is_handed_back():
         up = lift[:3, 3] - np.asarray(used.world_from_hand)[:3, 3]
         assert abs(np.linalg.norm(up) - 0.10) < 1e-6 and up[2] > 0.0995
         assert used.part_name == grasp.part_name
+    finally:
+        scene.close()
+
+
+def test_the_held_object_is_measured_in_the_hand():
+    _skip_without_pipeline("test_the_held_object_is_measured_in_the_hand")
+    from copa.sim import episode as ep
+    import numpy as np
+
+    # Spoon variation 1: the fingers turn the handle about 9 degrees as they close and it sags
+    # about a centimetre on the lift. Registering its O0 points to O1 measures that as the
+    # simulator's body poses give it, and the motion and the grasp follow.
+    scene = ep.load("spoon", 1)
+    try:
+        world, var = scene.world, scene.variation
+        settings = copa.PipelineSettings(seed=1)
+        cam, ids = ep.frame(world, "front")
+        vlm = ep._oracle(copa, cam, ids, world, var, settings, None, None)
+        grasp = copa.grasp(vlm, var.instruction, cam, settings)
+        plan = copa.plan_grasp(cam, grasp, start=world.joints(), seed=1)
+        grasp = plan.grasp or grasp
+        motion = copa.motion(vlm, var.instruction, cam, grasp, settings, same_view=True)
+        before = world.body_pose("spoon")
+        ep.execute(world, plan)
+        cam1, ids1 = ep.frame(world, "front")
+        hand = world.tcp()
+        hold = copa.measure_hold(grasp, cam1, hand, arm=world.robot_mask(ids1))
+        g = np.asarray(grasp.world_from_hand)
+        truth = np.linalg.inv(hand) @ world.body_pose("spoon") @ np.linalg.inv(before) @ g
+        d = np.asarray(hold.in_hand)
+        err = np.linalg.inv(truth) @ d
+        turn = np.degrees(np.arccos(np.clip((np.trace(truth[:3, :3]) - 1) / 2, -1, 1)))
+        assert turn > 4 and np.linalg.norm(truth[:3, 3]) > 0.008, "the spoon was expected to move in the hand"
+        assert np.linalg.norm(err[:3, 3]) < 0.003, (d, truth)
+        assert np.degrees(np.arccos(np.clip((np.trace(err[:3, :3]) - 1) / 2, -1, 1))) < 1.5
+        assert abs(hold.shift - np.linalg.norm(d[:3, 3])) < 1e-12 and hold.rms < 0.003
+        back = np.linalg.inv(d)
+        for (name, pose, grip), (name2, moved, grip2) in zip(motion.steps, motion.held_moved(d).steps):
+            assert (name, grip) == (name2, grip2)
+            np.testing.assert_allclose(np.asarray(moved), np.asarray(pose) @ back, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(grasp.held_moved(d).world_from_hand), g @ back, atol=1e-12)
+        with pytest.raises(ValueError, match="min_fraction"):
+            copa.measure_hold(grasp, cam1, hand, min_fraction=1.5)
+        # A view without the object in it has nothing to register to.
+        with pytest.raises(copa.PipelineError, match="held object"):
+            copa.measure_hold(grasp, cam1, hand @ np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.5], [0, 0, 0, 1.0]]))
     finally:
         scene.close()
 

@@ -312,6 +312,8 @@ class Grasp:
     def candidates(self) -> int: ...
     @property
     def camera_name(self) -> str: ...
+    def held_moved(self, in_hand: Pose) -> Grasp:
+        """The grasp for an object held ``in_hand`` away from where it put it (``Hold.in_hand``)."""
     def write_images(self, dir: str | Path) -> None:
         """Writes the grasping stage's images (Set-of-Mark, candidates)."""
 
@@ -331,7 +333,44 @@ class Motion:
     @property
     def elements(self) -> list[dict[str, Any]]:
         """name, id, kind ("vector" | "surface"), point, direction, object, part, grasped."""
+    def held_moved(self, in_hand: Pose) -> Motion:
+        """The hand poses for an object held ``in_hand`` away from where the grasp put it."""
     def write_images(self, dir: str | Path) -> None: ...
+
+class Hold:
+    """How the grasped object sits in the hand (:func:`measure_hold`)."""
+
+    @property
+    def in_hand(self) -> Pose:
+        """``hand_from_object = in_hand @ hand_from_object_assumed``; identity for a rigid grasp."""
+    @property
+    def shift(self) -> float: ...
+    @property
+    def turn(self) -> float: ...
+    @property
+    def rms(self) -> float: ...
+    @property
+    def inlier_fraction(self) -> float: ...
+    @property
+    def iterations(self) -> int: ...
+
+def measure_hold(
+    grasp: Grasp,
+    camera: CameraFrame,
+    hand: Pose,
+    *,
+    arm: Mask | None = None,
+    others: Sequence[CameraFrame] | None = None,
+    min_fraction: float | None = None,
+    max_rms: float | None = None,
+    max_shift: float | None = None,
+    max_turn: float | None = None,
+) -> Hold:
+    """Registers the grasp view's points of the object to ``camera``'s (taken with the TCP at
+    ``hand``, the object in the hand). Raises PipelineError (stage modelling) when untrusted:
+    fewer than ``min_fraction`` of the points paired (default 0.25), a root mean square distance
+    over ``max_rms`` m (default 0.0012, for noise-free depth: raise it for a real sensor), or a
+    move over ``max_shift`` m (0.05) or ``max_turn`` rad (25 degrees)."""
 
 class Execution:
     """A checked joint trajectory through named configurations."""

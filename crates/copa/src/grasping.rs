@@ -144,6 +144,22 @@ impl GraspOutcome {
     }
 }
 
+impl GraspOutcome {
+    /// The same outcome with the hand poses (grasp, pre-grasp and lift) moved as
+    /// [`MotionOutcome::held_moved`](crate::motion::MotionOutcome::held_moved) moves a motion's:
+    /// the poses at which the object, seen where the grasp's view saw it, would be held as it
+    /// is measured to be held. The held object the planner attaches follows.
+    #[must_use]
+    pub fn held_moved(&self, in_hand: &Isometry3<f64>) -> GraspOutcome {
+        let back = in_hand.inverse();
+        let mut out = self.clone();
+        out.grasp.world_from_hand = self.grasp.world_from_hand * back;
+        out.pre_grasp = self.pre_grasp * back;
+        out.lift = self.lift * back;
+        out
+    }
+}
+
 /// How the hand moves from the grasp to the lift pose: `distance` along `up`, or, for a side
 /// grasp (an approach within 60 degrees of horizontal), `distance` back along the approach: a
 /// handle held from the side may belong to a drawer or a door, which give way when pulled and

@@ -32,6 +32,7 @@ mod error;
 pub mod execute;
 pub mod grasping;
 pub mod grounding;
+pub mod hold;
 pub mod motion;
 pub mod oracle;
 pub mod run;

@@ -112,6 +112,32 @@ pub struct MotionOutcome {
     pub alternatives: Vec<Vec<PoseStep>>,
 }
 
+impl MotionOutcome {
+    /// The same motion for an object that sits `in_hand` away from where the grasp put it:
+    /// `in_hand` maps the held object's assumed pose in the hand frame to its measured one
+    /// (`hand_from_object_measured = in_hand * hand_from_object_assumed`, see
+    /// [`crate::hold::measure_hold`]). Every hand pose (the steps and the alternatives) is
+    /// moved so that the object, held as it is, reaches the poses the solve found for it.
+    #[must_use]
+    pub fn held_moved(&self, in_hand: &Isometry3<f64>) -> MotionOutcome {
+        let back = in_hand.inverse();
+        let moved = |steps: &[PoseStep]| -> Vec<PoseStep> {
+            steps
+                .iter()
+                .map(|s| PoseStep {
+                    world_from_hand: s.world_from_hand * back,
+                    ..s.clone()
+                })
+                .collect()
+        };
+        MotionOutcome {
+            steps: moved(&self.steps),
+            alternatives: self.alternatives.iter().map(|a| moved(a)).collect(),
+            ..self.clone()
+        }
+    }
+}
+
 /// Turns about the vertical tried for [`MotionOutcome::alternatives`]: every 15 degrees.
 const TURN_STEP_DEG: f64 = 15.0;
 
@@ -143,6 +169,27 @@ fn turned_alternatives(
         }
     }
     out
+}
+
+/// The point of the first held element a position constraint places (inside a box, above the
+/// table, along a vector, at a distance, on a plane).
+fn placed_point(set: &ConstraintSet, elements: &[TaskElement]) -> Option<Point3<f64>> {
+    use copa_constraints::ConstraintKind as K;
+    set.constraints.iter().find_map(|c| {
+        let a = match &c.kind {
+            K::AlongVector { a, .. }
+            | K::AboveTable { a, .. }
+            | K::AtLeastAboveTable { a, .. }
+            | K::PointInBox { a, .. }
+            | K::PointDistance { a, .. }
+            | K::PointOnPlane { a, .. } => a,
+            _ => return None,
+        };
+        elements
+            .iter()
+            .find(|e| e.grasped && e.id == a.id)
+            .map(|e| e.element.point())
+    })
 }
 
 /// Runs the motion module (see the [module docs](self)).
@@ -403,12 +450,17 @@ pub fn task_aware_motion_after<V: Vlm>(
         });
     }
     let steps = pose_sequence(&report.world_from_hand, &set.actions);
-    // The held part's point where the solve puts it.
+    // The held point the constraints place (else the held part's point) where the solve puts
+    // it: turning about the vertical through it keeps it where it was placed.
     let pivot = report.transform
-        * elements
-            .iter()
-            .find(|e| e.grasped)
-            .map_or_else(|| grasp.grasp.centre(), |e| e.element.point());
+        * placed_point(&set, &elements)
+            .or_else(|| {
+                elements
+                    .iter()
+                    .find(|e| e.grasped)
+                    .map(|e| e.element.point())
+            })
+            .unwrap_or_else(|| grasp.grasp.centre());
     let alternatives = turned_alternatives(
         &problem,
         &report.transform,
@@ -563,17 +615,21 @@ fn ground_task_elements<V: Vlm>(
             )
             .map_err(|e| PipelineError::component(Stage::Modelling, e))?;
             let grasped = Some(*object) == grasped_mark;
-            let hand_point = Point3::from(o1.hand.translation.vector);
+            let element = if grasped {
+                let rest = objects
+                    .get(*object)
+                    .and_then(|m| rest_of_object(view, &m.mask, mask, grasp));
+                let hand_point = Point3::from(o1.hand.translation.vector);
+                held_vector(model.element, rest.as_ref(), &hand_point)
+            } else {
+                model.element
+            };
             elements.push(TaskElement {
                 id: (elements.len() + 1).to_string(),
                 object: *object,
                 part: p,
                 grasped,
-                element: if grasped {
-                    pointing_away(model.element, &hand_point)
-                } else {
-                    model.element
-                },
+                element,
             });
         }
     }
@@ -595,10 +651,79 @@ fn ground_task_elements<V: Vlm>(
     Ok(elements)
 }
 
+/// Pixels of the rest of an object (besides one part) needed to orient a held part's vector by
+/// it.
+const MIN_REST_PIXELS: usize = 40;
+
+/// The centroid of the points of `object` outside `part` (above the table), when enough of
+/// them are seen.
+fn rest_of_object(
+    view: &View,
+    object: &copa_geom::mask::Mask,
+    part: &copa_geom::mask::Mask,
+    grasp: &GraspOutcome,
+) -> Option<Point3<f64>> {
+    if !object.same_size(part) || object.width() != view.cloud.width() {
+        return None;
+    }
+    let (table_point, up) = crate::execute::table_frame(grasp);
+    let w = object.width();
+    let (mut sum, mut n) = (nalgebra::Vector3::zeros(), 0usize);
+    for (i, p) in view.cloud.points().iter().enumerate() {
+        let (u, v) = (i % w, i / w);
+        if object.get(u, v)
+            && !part.get(u, v)
+            && copa_geom::cloud::is_finite(p)
+            && (p - table_point).dot(&up) > 0.005
+        {
+            sum += p.coords;
+            n += 1;
+        }
+    }
+    (n >= MIN_REST_PIXELS).then(|| Point3::from(sum / n as f64))
+}
+
+/// A held part's vector oriented by the object's structure, so that the same part of the same
+/// object points the same way however it was grasped: away from the rest of the object (`rest`,
+/// the centroid of its other parts: a stem away from its blossom, a spoon's handle away from its
+/// bowl, a hammer's handle away from its head), or, for an object seen as one part, by
+/// [`pointing_away`] from the hand.
+fn held_vector(
+    element: PartElement,
+    rest: Option<&Point3<f64>>,
+    hand: &Point3<f64>,
+) -> PartElement {
+    match (element, rest) {
+        (
+            PartElement::Vector {
+                tail,
+                tip,
+                direction,
+                tail_pixel,
+                tip_pixel,
+            },
+            Some(rest),
+        ) => {
+            if (tip - rest).norm() < (tail - rest).norm() {
+                PartElement::Vector {
+                    tail: tip,
+                    tip: tail,
+                    direction: -direction,
+                    tail_pixel: tip_pixel,
+                    tip_pixel: tail_pixel,
+                }
+            } else {
+                element
+            }
+        }
+        _ => pointing_away(element, hand),
+    }
+}
+
 /// A vector of the held object held near its tip (the hand within the last third of it, along
 /// its line) turned to point away from the hand, so that its tip (the element's point) is the
-/// free end a tool works with (a stick's end, a stem's end). Held nearer the middle, it keeps
-/// pointing away from the robot. Surfaces are returned as they are.
+/// free end a tool works with (a stick's end). Held nearer the middle, it keeps pointing away
+/// from the robot. Surfaces are returned as they are.
 fn pointing_away(element: PartElement, hand: &Point3<f64>) -> PartElement {
     let near_tip = |tail: &Point3<f64>, tip: &Point3<f64>| {
         let along = tip - tail;
@@ -854,5 +979,35 @@ mod tests {
             inlier_fraction: 1.0,
         };
         assert_eq!(pointing_away(s, &Point3::new(0.5, 0.0, 0.0)), s);
+    }
+
+    #[test]
+    fn a_held_vector_points_away_from_the_rest_of_its_object() {
+        let v = vector([0.3, 0.0, 0.05], [0.5, 0.0, 0.05]);
+        let flipped = vector([0.5, 0.0, 0.05], [0.3, 0.0, 0.05]);
+        let (flipped_tail, flipped_tip) = match flipped {
+            PartElement::Vector { tail, tip, .. } => (tail, tip),
+            PartElement::Surface { .. } => unreachable!(),
+        };
+        // The rest of the object (a bowl, a blossom) beyond the tip: turned, wherever the hand.
+        let bowl = Point3::new(0.55, 0.0, 0.02);
+        for hand in [0.31, 0.4, 0.48] {
+            match held_vector(v, Some(&bowl), &Point3::new(hand, 0.0, 0.06)) {
+                PartElement::Vector { tail, tip, .. } => {
+                    assert_eq!((tail, tip), (flipped_tail, flipped_tip), "hand at {hand}");
+                }
+                other => panic!("{other:?}"),
+            }
+            // Beyond the tail: kept.
+            let head = Point3::new(0.25, 0.0, 0.02);
+            assert_eq!(
+                held_vector(v, Some(&head), &Point3::new(hand, 0.0, 0.06)),
+                v
+            );
+        }
+        // Without the rest, the hand decides.
+        let near_tip = Point3::new(0.48, 0.0, 0.06);
+        assert_eq!(held_vector(v, None, &near_tip), pointing_away(v, &near_tip));
+        assert_ne!(held_vector(v, None, &near_tip), v);
     }
 }

@@ -44,6 +44,8 @@ class Outcome:
     message: str = ""
     timings: dict[str, float] = field(default_factory=dict)
     grasp_part: str | None = None
+    #: How the object moved in the hand, measured on O1 (``shift`` m, ``turn`` rad), or why not.
+    hold: dict | None = None
 
     def to_json(self) -> dict:
         """A JSON-ready dict."""
@@ -181,6 +183,7 @@ def run_episode(
     cameras: list[CameraSpec] | None = None,
     fuse_cameras: bool = False,
     motion_view: str = "grasp",
+    measure_hold: bool = True,
 ) -> Outcome:
     """Runs one episode of ``task`` (variation ``seed``) with ``method`` (a key of :data:`METHODS`).
 
@@ -192,8 +195,10 @@ def run_episode(
     (the default: the task-relevant parts are grounded on O0, where the hand does not hide the held
     object, with the grasp applied, ``same_view=True``, as ``copa run`` does with a single capture;
     O1 still gives the planner its collision world and the start) or ``"after"`` (grounded on O1,
-    rendered after the lift, with the hand's measured pose). Never raises for a pipeline failure:
-    the outcome names the stage.
+    rendered after the lift, with the hand's measured pose). ``measure_hold`` registers the held
+    object's O0 points to O1 (:func:`copa.measure_hold`) and corrects the motion and the attached
+    object for how it moved in the hand; without it, or when the measurement is not trusted, the
+    grasp is taken as rigid. Never raises for a pipeline failure: the outcome names the stage.
     """
     outcome = Outcome(task, seed, method)
     try:
@@ -277,15 +282,44 @@ def run_episode(
         if not vlm_spec and motion_view != "grasp":
             vlm = _call("task-parts", _oracle, copa, cam1, ids1, world, var, settings, None, arm)
         outcome.timings["observe_after"] = time.perf_counter() - t
+        rigid = (grasp, motion)
+        if measure_hold:
+            t = time.perf_counter()
+            try:
+                hold = copa.measure_hold(grasp, cam1, world.tcp(), arm=arm)
+            except copa.PipelineError as e:
+                outcome.hold = {"error": str(e)}
+            else:
+                outcome.hold = {"shift": hold.shift, "turn": hold.turn, "rms": hold.rms}
+                # A motion grounded on O0 assumed the grasp rigid; one grounded on O1 saw the
+                # object where it is. The held object the planner attaches comes from O0 either way.
+                if motion is not None:
+                    motion = motion.held_moved(hold.in_hand)
+                grasp = grasp.held_moved(hold.in_hand)
+            outcome.timings["hold"] = time.perf_counter() - t
         if motion is None:
             t = time.perf_counter()
             kw = _hand_argument(copa.motion, world.tcp())
             motion = _call("constraints", copa.motion, vlm, instruction, cam1, grasp, settings, arm=arm, **kw)
             outcome.timings["motion"] = time.perf_counter() - t
         t = time.perf_counter()
-        plan2 = _call(
-            "planning", copa.plan_motion, cam1, grasp, motion, start=world.joints(), others=others1 if fuse_cameras else [], seed=seed, arm=arm
-        )
+
+        def plan_after(grasp, motion):
+            return _call(
+                "planning", copa.plan_motion, cam1, grasp, motion, start=world.joints(),
+                others=others1 if fuse_cameras else [], seed=seed, arm=arm,
+            )
+
+        try:
+            plan2 = plan_after(grasp, motion)
+        except _Failed as f:
+            # The corrected poses can be out of reach where the uncorrected ones are not (an
+            # object turned in the hand asks the hand to turn the other way): those are executed.
+            if grasp is rigid[0] or f.stage not in ("ik", "planning"):
+                raise
+            grasp, motion = rigid[0], rigid[1] if rigid[1] is not None else motion
+            plan2 = plan_after(grasp, motion)
+            outcome.hold["executed"] = "rigid"
         outcome.timings["plan_motion"] = time.perf_counter() - t
         t = time.perf_counter()
         execute(world, plan2)

@@ -30,10 +30,10 @@ TITLES = {
 
 
 def _job(args: tuple) -> dict:
-    task, seed, method, vlm, out, strip, captures, motion_view, fuse = args
+    task, seed, method, vlm, out, strip, captures, motion_view, fuse, hold = args
     o = run_episode(
         task, seed, method, vlm_spec=vlm, out=Path(out) if out else None, strip=strip, captures=captures,
-        motion_view=motion_view, fuse_cameras=fuse,
+        motion_view=motion_view, fuse_cameras=fuse, measure_hold=hold,
     )
     return o.to_json()
 
@@ -88,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="ground the motion on O0 with the grasp applied (grasp, the default) or on O1 after the lift (after)")
     p.add_argument("--fuse-cameras", action="store_true",
                    help="give the planner the second camera's points too")
+    p.add_argument("--rigid-grasp", action="store_true",
+                   help="take the grasp as rigid: do not measure how the object moved in the hand on O1")
     a = p.parse_args(argv)
     if a.trials < 1 or a.workers < 1:
         p.error("--trials and --workers must be at least 1")
@@ -102,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
                 name = f"{t}-{s}-{m}"
                 strip = "all" in a.video or name in a.video
                 jobs.append((t, s, m, a.vlm, str(a.out) if a.out else None, strip, a.captures, a.motion_view,
-                             a.fuse_cameras))
+                             a.fuse_cameras, not a.rigid_grasp))
     results: list[dict] = []
     start = time.perf_counter()
 
@@ -141,7 +143,8 @@ def main(argv: list[str] | None = None) -> int:
         "trials": a.trials,
         "success": {m: round(rate(results, m), 3) for m in a.ablation},
     }
-    settings = {"motion_view": a.motion_view, "fuse_cameras": a.fuse_cameras, "vlm": a.vlm or "oracle"}
+    settings = {"motion_view": a.motion_view, "fuse_cameras": a.fuse_cameras, "vlm": a.vlm or "oracle",
+                "rigid_grasp": a.rigid_grasp}
     if a.out is not None:
         (a.out / "table.md").write_text(md + "\n")
         (a.out / "results.json").write_text(

@@ -643,8 +643,8 @@ def spoon(seed: int) -> Variation:
     cup = _cup("cup_body", cx, cy, PALETTE[str(rng.choice(["blue", "red", "green"]))], inner=0.035, height=0.08)
     bodies = [sp, cup, _distractor(rng, [(px, py), (cx, cy)])]
     constraints = f"""<Start Constraint>
-1. Vector {{spoon_handle.id}} is perpendicular to the table surface, pointing downward.
-2. Point {{spoon_handle.id}} is inside the box from {_above(cx, cy, 0.15, 0.17)}.
+1. Vector {{spoon_handle.id}} is perpendicular to the table surface, pointing upward.
+2. Point {{spoon_bowl.id}} is inside the box from {_above(cx, cy, 0.12, 0.13, 0.005)}.
 <End Constraint>
 <Start Subsequent Actions>
 1. Move down 5 cm.
@@ -661,7 +661,7 @@ def spoon(seed: int) -> Variation:
 
     return Variation(
         "spoon", seed, "put the spoon into the cup", "Put the spoon into the cup.", bodies,
-        "spoon_handle", ["spoon_handle", "cup"], constraints, {"cup": (cx, cy)}, success, scripted,
+        "spoon_handle", ["spoon_handle", "spoon_bowl", "cup"], constraints, {"cup": (cx, cy)}, success, scripted,
     )
 
 
