@@ -1088,6 +1088,13 @@ impl PyHold {
         self.hold.turn()
     }
 
+    /// How far the object's centre moved in the world between the two views, metres (a fixed or
+    /// mounted part stays put: held, not carried, with no hold to correct).
+    #[getter]
+    fn object_moved(&self) -> f64 {
+        self.hold.object_moved
+    }
+
     /// Root mean square point-to-plane distance of the registration, metres.
     #[getter]
     fn rms(&self) -> f64 {

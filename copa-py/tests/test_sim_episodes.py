@@ -133,6 +133,9 @@ def test_the_held_object_is_measured_in_the_hand():
         assert np.linalg.norm(err[:3, 3]) < 0.003, (d, truth)
         assert np.degrees(np.arccos(np.clip((np.trace(err[:3, :3]) - 1) / 2, -1, 1))) < 1.5
         assert abs(hold.shift - np.linalg.norm(d[:3, 3])) < 1e-12 and hold.rms < 0.003
+        # Carried: lifted 10 cm with the hand.
+        assert hold.object_moved > 0.05
+        assert abs(hold.object_moved - np.linalg.norm(world.body_pose("spoon")[:3, 3] - before[:3, 3])) < 0.02
         back = np.linalg.inv(d)
         for (name, pose, grip), (name2, moved, grip2) in zip(motion.steps, motion.held_moved(d).steps):
             assert (name, grip) == (name2, grip2)

@@ -348,6 +348,9 @@ class Hold:
     @property
     def turn(self) -> float: ...
     @property
+    def object_moved(self) -> float:
+        """Metres the object moved in the world between the views (0 for a fixed part held)."""
+    @property
     def rms(self) -> float: ...
     @property
     def inlier_fraction(self) -> float: ...

@@ -197,9 +197,7 @@ fn grasp_checkers(
         ignore,
     )?;
     let mut before = Checker::new(world_before, robot.clone());
-    for link in ["panda_hand", "panda_leftfinger", "panda_rightfinger"] {
-        before.allow(link, "object");
-    }
+    crate::execute::allow_grasp_contact(&mut before);
     before.allow("panda_link0", "table");
     let mut after = Checker::new(world_after, robot.clone());
     after.allow("panda_link0", "table");

@@ -457,9 +457,7 @@ fn plan_execution_once(
     let (world_before, held) = world_of(view, others, run, settings, true)?;
     let (world_after, _) = world_of(view, others, run, settings, false)?;
     let mut before = Checker::new(world_before, robot.clone());
-    for link in ["panda_hand", "panda_leftfinger", "panda_rightfinger"] {
-        before.allow(link, "object");
-    }
+    allow_grasp_contact(&mut before);
     before.allow("panda_link0", "table");
     let mut after = Checker::new(world_after, robot.clone());
     after.allow("panda_link0", "table");
@@ -595,6 +593,15 @@ pub(crate) fn finish(
         grasp_candidate: None,
         grasp: None,
     })
+}
+
+/// Lets the fingers touch the object about to be grasped ("object"): they close on it. The
+/// hand's body may not: a palm pushed into a cabinet's front or a drawer's face to reach its
+/// handle is stopped there by the real one.
+pub(crate) fn allow_grasp_contact(checker: &mut Checker) {
+    for link in ["panda_leftfinger", "panda_rightfinger"] {
+        checker.allow(link, "object");
+    }
 }
 
 /// The follow-up actions after P1 are contact motions: the held object and the fingers that

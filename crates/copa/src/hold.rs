@@ -72,6 +72,10 @@ pub struct Hold {
     pub source_points: usize,
     /// The after view's points around the object (thinned).
     pub target_points: usize,
+    /// How far the object's centre moved in the world between the two views (metres). A part
+    /// that is fixed or mounted (a drawer's handle before the pull) stays where it was: it is
+    /// held, but not carried, and there is no hold to correct.
+    pub object_moved: f64,
 }
 
 impl Hold {
@@ -160,11 +164,14 @@ pub fn measure_hold(
     let registration = icp(&source, &target, &guess, &settings.icp)
         .map_err(|e| fail(format!("held object: {e}")))?;
     let in_hand = world_from_hand.inverse() * registration.transform * grasp.grasp.world_from_hand;
+    let centre =
+        Point3::from(source.iter().map(|p| p.coords).sum::<Vector3<f64>>() / source.len() as f64);
     let hold = Hold {
         in_hand,
         registration,
         source_points: source.len(),
         target_points: target.len(),
+        object_moved: (registration.transform * centre - centre).norm(),
     };
     if registration.inlier_fraction < settings.min_fraction {
         return Err(fail(format!(

@@ -112,6 +112,9 @@ def _call(stage: str, fn, *args, **kwargs):
 
 #: The lift is left out when the motion's first pose is this close to the grasp (m).
 LIFT_SKIP = 0.02
+#: How far (m) an object must have moved between O0 and O1 to count as carried by the hand, so
+#: that its measured hold corrects the motion.
+CARRIED = 0.02
 
 
 def execute(world: World, execution, tracking_limit: float = 0.25, upto: str | None = None) -> float:
@@ -290,12 +293,16 @@ def run_episode(
             except copa.PipelineError as e:
                 outcome.hold = {"error": str(e)}
             else:
-                outcome.hold = {"shift": hold.shift, "turn": hold.turn, "rms": hold.rms}
-                # A motion grounded on O0 assumed the grasp rigid; one grounded on O1 saw the
-                # object where it is. The held object the planner attaches comes from O0 either way.
-                if motion is not None:
-                    motion = motion.held_moved(hold.in_hand)
-                grasp = grasp.held_moved(hold.in_hand)
+                outcome.hold = {"shift": hold.shift, "turn": hold.turn, "rms": hold.rms, "moved": hold.object_moved}
+                # Only an object the hand carried: a fixed part held (a drawer's handle) did not
+                # move, and what the registration measures then is the hand's own offset.
+                if hold.object_moved >= CARRIED:
+                    # A motion grounded on O0 assumed the grasp rigid; one grounded on O1 saw the
+                    # object where it is. The held object the planner attaches comes from O0
+                    # either way.
+                    if motion is not None:
+                        motion = motion.held_moved(hold.in_hand)
+                    grasp = grasp.held_moved(hold.in_hand)
             outcome.timings["hold"] = time.perf_counter() - t
         if motion is None:
             t = time.perf_counter()
