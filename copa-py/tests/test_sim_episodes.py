@@ -106,17 +106,18 @@ def test_the_held_object_is_measured_in_the_hand():
     from copa.sim import episode as ep
     import numpy as np
 
-    # Spoon variation 1: the fingers turn the handle about 9 degrees as they close and it sags
+    # Spoon variation 7: the fingers turn the handle about 10 degrees as they close and it sags
     # about a centimetre on the lift. Registering its O0 points to O1 measures that as the
-    # simulator's body poses give it, and the motion and the grasp follow.
-    scene = ep.load("spoon", 1)
+    # simulator's body poses give it (a point-to-plane fit alone slides the thin handle 1 cm
+    # sideways), and the motion and the grasp follow.
+    scene = ep.load("spoon", 7)
     try:
         world, var = scene.world, scene.variation
-        settings = copa.PipelineSettings(seed=1)
+        settings = copa.PipelineSettings(seed=7)
         cam, ids = ep.frame(world, "front")
         vlm = ep._oracle(copa, cam, ids, world, var, settings, None, None)
         grasp = copa.grasp(vlm, var.instruction, cam, settings)
-        plan = copa.plan_grasp(cam, grasp, start=world.joints(), seed=1)
+        plan = copa.plan_grasp(cam, grasp, start=world.joints(), seed=7)
         grasp = plan.grasp or grasp
         motion = copa.motion(vlm, var.instruction, cam, grasp, settings, same_view=True)
         before = world.body_pose("spoon")

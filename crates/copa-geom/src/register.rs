@@ -1,4 +1,4 @@
-//! Rigid registration of two point clouds: point-to-plane ICP.
+//! Rigid registration of two point clouds: point-to-plane ICP with a point-to-point finish.
 //!
 //! [`icp`] finds the rigid transform that lays a source cloud onto a target cloud, starting from a
 //! guess that is already close (a few centimetres, a few degrees). Each iteration pairs every moved
@@ -7,12 +7,16 @@
 //! of the iterations, and takes one damped Gauss-Newton step of the point-to-plane error
 //! `sum (n_q . (T p - q))^2` in the left perturbation `T <- exp(xi) T` (see [`crate::lie`]).
 //! The damping keeps directions the surfaces leave free (sliding along a cylinder's axis) where
-//! the guess put them.
+//! the guess put them. A few closest-point (Kabsch) steps at the final gate then finish the fit:
+//! normals estimated across the edges of a thin part are tilted, and the point-to-plane pairs
+//! there pull it sideways.
 
 use std::num::NonZero;
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
-use nalgebra::{Isometry3, Matrix6, Point3, Vector3, Vector6};
+use nalgebra::{
+    Isometry3, Matrix3, Matrix6, Point3, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6,
+};
 
 use crate::GeomError;
 use crate::cloud::{NormalSettings, estimate_normals, is_finite};
@@ -34,6 +38,9 @@ pub struct IcpSettings {
     pub normal_neighbours: usize,
     /// Damping of the Gauss-Newton step, relative to the mean diagonal of the normal equations.
     pub damping: f64,
+    /// Point-to-point (closest point, Kabsch) iterations after the point-to-plane ones, at the
+    /// final gate.
+    pub point_iterations: usize,
 }
 
 impl Default for IcpSettings {
@@ -43,8 +50,9 @@ impl Default for IcpSettings {
             max_distance: 0.03,
             min_distance: 0.006,
             tolerance: 1e-5,
-            normal_neighbours: 12,
+            normal_neighbours: 8,
             damping: 1e-3,
+            point_iterations: 20,
         }
     }
 }
@@ -200,6 +208,21 @@ pub fn icp(
             break;
         }
     }
+    // Point-to-point refinement: normals estimated across a thin part's edges are tilted, and
+    // point-to-plane pairs there pull the fit sideways; closest points do not.
+    for _ in 0..settings.point_iterations {
+        let Some(delta) =
+            closest_point_step(&source, &t, &tree, &points, settings.min_distance, one)
+        else {
+            break;
+        };
+        t = delta * t;
+        iterations += 1;
+        let moved = delta.rotation.angle() * extent + delta.translation.vector.norm();
+        if moved < settings.tolerance {
+            break;
+        }
+    }
     // The final pairs at the final pose.
     let (_, _, sum, n) = normal_equations(
         &source,
@@ -223,6 +246,51 @@ pub fn icp(
         iterations,
         converged,
     })
+}
+
+/// The rigid motion that best lays the moved source points on their closest target points
+/// within `gate` (Kabsch), or `None` with fewer than [`MIN_PAIRS`] pairs.
+fn closest_point_step(
+    source: &[Point3<f64>],
+    t: &Isometry3<f64>,
+    tree: &ImmutableKdTree<f64, 3>,
+    points: &[Point3<f64>],
+    gate: f64,
+    one: NonZero<usize>,
+) -> Option<Isometry3<f64>> {
+    let gate2 = gate * gate;
+    let mut pairs = Vec::new();
+    for p in source {
+        let moved = t * p;
+        let near = tree.nearest_n::<SquaredEuclidean>(&[moved.x, moved.y, moved.z], one);
+        if let Some(best) = near.first()
+            && best.distance <= gate2
+        {
+            pairs.push((moved.coords, points[best.item as usize].coords));
+        }
+    }
+    if pairs.len() < MIN_PAIRS {
+        return None;
+    }
+    let n = pairs.len() as f64;
+    let cs = pairs.iter().map(|(a, _)| a).sum::<Vector3<f64>>() / n;
+    let ct = pairs.iter().map(|(_, b)| b).sum::<Vector3<f64>>() / n;
+    let mut cov = Matrix3::zeros();
+    for (a, b) in &pairs {
+        cov += (b - ct) * (a - cs).transpose();
+    }
+    let svd = cov.svd(true, true);
+    let (u, v_t) = (svd.u?, svd.v_t?);
+    let mut d = Matrix3::identity();
+    if (u * v_t).determinant() < 0.0 {
+        d[(2, 2)] = -1.0;
+    }
+    let r = Rotation3::from_matrix_unchecked(u * d * v_t);
+    let translation = ct - r * cs;
+    Some(Isometry3::from_parts(
+        Translation3::from(translation),
+        UnitQuaternion::from_rotation_matrix(&r),
+    ))
 }
 
 /// The Gauss-Newton normal equations `(J^T J, J^T r)` of the pairs within `gate` at `t`, the

@@ -19,7 +19,7 @@ use crate::grasping::GraspOutcome;
 use crate::view::View;
 
 /// Settings of [`measure_hold`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct HoldSettings {
     /// Voxel edge both clouds are thinned to (metres).
     pub voxel: f64,
@@ -40,6 +40,9 @@ pub struct HoldSettings {
     pub max_rms: f64,
     /// Points each cloud needs at least.
     pub min_points: usize,
+    /// Turns (degrees) of the extra starting guesses, each tried either way about the closing
+    /// axis and about the approach.
+    pub start_turns: Vec<f64>,
     /// The registration.
     pub icp: IcpSettings,
 }
@@ -47,14 +50,15 @@ pub struct HoldSettings {
 impl Default for HoldSettings {
     fn default() -> Self {
         HoldSettings {
-            voxel: 0.004,
-            margin: 0.03,
+            voxel: 0.0025,
+            margin: 0.05,
             above_table: 0.008,
             max_shift: 0.05,
             max_turn: 25f64.to_radians(),
             min_fraction: 0.25,
             max_rms: 0.0012,
             min_points: 30,
+            start_turns: vec![12.0, 24.0],
             icp: IcpSettings::default(),
         }
     }
@@ -161,8 +165,34 @@ pub fn measure_hold(
             settings.min_points
         )));
     }
-    let registration = icp(&source, &target, &guess, &settings.icp)
-        .map_err(|e| fail(format!("held object: {e}")))?;
+    // An object turns in the hand about the pads' axis (it sags) or about the approach (the
+    // fingers square it up), by up to some 20 degrees: a guess that far off pairs only the points
+    // near the fingers. The registration starts from the rigid guess and from guesses turned
+    // about those two axes through the TCP, and keeps the fit that pairs the most points.
+    let mut best: Option<Registration> = None;
+    let mut first_error = None;
+    for (axis, angle) in starts(settings) {
+        let turn = Isometry3::rotation(axis * angle.to_radians());
+        let start = world_from_hand * turn * grasp.grasp.world_from_hand.inverse();
+        match icp(&source, &target, &start, &settings.icp) {
+            Ok(r) => {
+                let better = best.as_ref().is_none_or(|b| {
+                    r.inliers > b.inliers || (r.inliers == b.inliers && r.rms < b.rms)
+                });
+                if better {
+                    best = Some(r);
+                }
+            }
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    let registration = match (best, first_error) {
+        (Some(r), _) => r,
+        (None, Some(e)) => return Err(fail(format!("held object: {e}"))),
+        (None, None) => return Err(fail("held object: no registration ran".to_owned())),
+    };
     let in_hand = world_from_hand.inverse() * registration.transform * grasp.grasp.world_from_hand;
     let centre =
         Point3::from(source.iter().map(|p| p.coords).sum::<Vector3<f64>>() / source.len() as f64);
@@ -199,6 +229,20 @@ pub fn measure_hold(
         )));
     }
     Ok(hold)
+}
+
+/// The registration's starting turns in the hand frame: none, then each of
+/// [`HoldSettings::start_turns`] (degrees) either way about the closing axis (y) and the
+/// approach (z).
+fn starts(settings: &HoldSettings) -> Vec<(Vector3<f64>, f64)> {
+    let mut out = vec![(Vector3::z(), 0.0)];
+    for axis in [Vector3::y(), Vector3::z()] {
+        for &a in &settings.start_turns {
+            out.push((axis, a));
+            out.push((axis, -a));
+        }
+    }
+    out
 }
 
 /// The axis-aligned box of `points`, grown by `margin`.
