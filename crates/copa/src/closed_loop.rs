@@ -670,16 +670,7 @@ pub fn motion_for_grasp(
     old: &Isometry3<f64>,
     new: &Isometry3<f64>,
 ) -> MotionOutcome {
-    let change = old.inverse() * new;
-    let mut out = motion.clone();
-    for step in out
-        .steps
-        .iter_mut()
-        .chain(out.alternatives.iter_mut().flatten())
-    {
-        step.world_from_hand *= change;
-    }
-    out
+    motion.hands_moved(&(old.inverse() * new))
 }
 
 /// What [`run_capture`] produced.
@@ -871,6 +862,7 @@ pub fn run_capture<V: Vlm>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use copa_constraints::PoseStep;
     use copa_plan::World;
 
     /// Points on the surface of the arm's fine spheres at `q`: what a camera sees of the arm.
@@ -1132,6 +1124,51 @@ mod tests {
         .expect_err("nothing reachable");
         assert!(e.is_infeasible(), "{e}");
         assert_eq!(e.stage(), Stage::Ik, "{e}");
+    }
+
+    #[test]
+    fn an_unreachable_motion_says_what_stopped_each_alternative() {
+        let (view, grasp, motion, lift) = hammer();
+        let robot = RobotCollision::panda().expect("Panda");
+        let settings = ExecutionSettings::default();
+        let moved = |by: &dyn Fn(&Isometry3<f64>) -> Isometry3<f64>| -> Vec<PoseStep> {
+            motion
+                .steps
+                .iter()
+                .map(|s| PoseStep {
+                    world_from_hand: by(&s.world_from_hand),
+                    ..s.clone()
+                })
+                .collect()
+        };
+        // As solved and the first alternative: 3 m away. The second: the hand 5 cm into the
+        // table, which the arm reaches but may not enter.
+        let far = moved(&|t| Isometry3::translation(3.0, 0.0, 0.0) * t);
+        let sunk = moved(&|t| Isometry3::translation(0.0, 0.0, -t.translation.vector.z - 0.05) * t);
+        let mut m = motion.clone();
+        m.steps.clone_from(&far);
+        m.alternatives = vec![far, sunk];
+        let e = plan_motion(
+            &view,
+            &[],
+            &view,
+            &grasp,
+            &m,
+            &robot,
+            &lift,
+            &settings,
+            &SelfFilter::default(),
+        )
+        .expect_err("nothing reachable");
+        let text = e.to_string();
+        assert_eq!(e.stage(), Stage::Ik, "{text}");
+        assert!(
+            text.contains(
+                "the 2 alternatives turned about the vertical: 1 in collision at P1, 1 out of reach at P1"
+            ),
+            "{text}"
+        );
+        assert!(text.contains("the first, P1: "), "{text}");
     }
 
     #[test]

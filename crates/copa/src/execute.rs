@@ -631,6 +631,9 @@ pub(crate) fn reach_steps<'c>(
     checker_for: impl Fn(usize) -> &'c Checker,
 ) -> Result<(Option<usize>, Vec<PoseStep>, Reached), PipelineError> {
     let mut first_error = None;
+    // What stopped each alternative: (pose, out of reach rather than in collision).
+    let mut stopped: std::collections::BTreeMap<(String, bool), usize> = Default::default();
+    let mut first_collision: Option<String> = None;
     for (i, steps) in std::iter::once(&motion.steps)
         .chain(&motion.alternatives)
         .enumerate()
@@ -652,6 +655,17 @@ pub(crate) fn reach_steps<'c>(
                     found.push((name, q, step.gripper));
                 }
                 Err(e) => {
+                    if i > 0 {
+                        let collides = matches!(&e, PipelineError::Unreachable { detail, .. }
+                            if detail.contains("in collision"));
+                        *stopped.entry((name.clone(), !collides)).or_default() += 1;
+                        if collides
+                            && first_collision.is_none()
+                            && let PipelineError::Unreachable { detail, .. } = &e
+                        {
+                            first_collision = Some(format!("{name}: {detail}"));
+                        }
+                    }
                     first_error.get_or_insert(e);
                     break;
                 }
@@ -662,6 +676,26 @@ pub(crate) fn reach_steps<'c>(
         }
     }
     match first_error {
+        // The alternatives' reasons join the first sequence's: "out of reach" for the solved
+        // poses is misleading when the turned ones reach but collide.
+        Some(PipelineError::Unreachable { pose, detail }) if !stopped.is_empty() => {
+            let reasons = stopped
+                .iter()
+                .map(|((at, far), n)| {
+                    let why = if *far { "out of reach" } else { "in collision" };
+                    format!("{n} {why} at {at}")
+                })
+                .collect::<Vec<_>>()
+                .join(", ");
+            Err(PipelineError::Unreachable {
+                pose,
+                detail: format!(
+                    "{detail}; the {} alternatives turned about the vertical: {reasons}{}",
+                    motion.alternatives.len(),
+                    first_collision.map_or_else(String::new, |c| format!("; the first, {c}"))
+                ),
+            })
+        }
         Some(e) => Err(e),
         None => Ok((None, Vec::new(), Vec::new())),
     }

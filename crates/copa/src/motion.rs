@@ -120,21 +120,21 @@ impl MotionOutcome {
     /// moved so that the object, held as it is, reaches the poses the solve found for it.
     #[must_use]
     pub fn held_moved(&self, in_hand: &Isometry3<f64>) -> MotionOutcome {
-        let back = in_hand.inverse();
-        let moved = |steps: &[PoseStep]| -> Vec<PoseStep> {
-            steps
-                .iter()
-                .map(|s| PoseStep {
-                    world_from_hand: s.world_from_hand * back,
-                    ..s.clone()
-                })
-                .collect()
-        };
-        MotionOutcome {
-            steps: moved(&self.steps),
-            alternatives: self.alternatives.iter().map(|a| moved(a)).collect(),
-            ..self.clone()
+        self.hands_moved(&in_hand.inverse())
+    }
+
+    /// Every hand pose (steps and alternatives) post-multiplied by `change`, a motion of the
+    /// hand frame.
+    pub(crate) fn hands_moved(&self, change: &Isometry3<f64>) -> MotionOutcome {
+        let mut out = self.clone();
+        for step in out
+            .steps
+            .iter_mut()
+            .chain(out.alternatives.iter_mut().flatten())
+        {
+            step.world_from_hand *= change;
         }
+        out
     }
 }
 
