@@ -166,10 +166,8 @@ fn check_start(robot: &RobotCollision, start: &[f64]) -> Result<(), PipelineErro
     Ok(())
 }
 
-/// The checkers of the grasp: before the fingers close (the hand may touch the object) and
-/// after (without the object: [`with_held`] attaches it for a candidate grasp), and the held
-/// object's points.
-#[allow(clippy::type_complexity)]
+/// The checker of the approach, before the fingers close (they may touch the object), and the
+/// held object's points; [`with_held`] makes each candidate's checker of the lift.
 fn grasp_checkers(
     view: &View,
     others: &[View],
@@ -177,7 +175,7 @@ fn grasp_checkers(
     robot: &RobotCollision,
     settings: &ExecutionSettings,
     ignore: &dyn Fn(&Point3<f64>) -> bool,
-) -> Result<(Checker, Checker, Vec<Point3<f64>>), PipelineError> {
+) -> Result<(Checker, Vec<Point3<f64>>), PipelineError> {
     let (world_before, held) = world_filtered(
         view,
         others,
@@ -187,37 +185,64 @@ fn grasp_checkers(
         true,
         ignore,
     )?;
-    let (world_after, _) = world_filtered(
+    let mut before = Checker::new(world_before, robot.clone());
+    crate::execute::allow_grasp_contact(&mut before);
+    before.allow("panda_link0", "table");
+    Ok((before, held))
+}
+
+/// The checker of the lift: the world without the grasped object, with it attached as it sits
+/// in the hand of `grasp`. Scene points within `held_padding` of the held object's cells at the
+/// grasp are left out as well, as [`plan_motion`] leaves them out at its start: what the object
+/// touches there (a separately segmented piece of it, what it leans on) would otherwise put the
+/// lift's start in collision.
+#[allow(clippy::too_many_arguments)]
+fn with_held(
+    view: &View,
+    others: &[View],
+    held: &[Point3<f64>],
+    grasp: &GraspOutcome,
+    robot: &RobotCollision,
+    settings: &ExecutionSettings,
+    link_from_tcp: &Isometry3<f64>,
+    ignore: &dyn Fn(&Point3<f64>) -> bool,
+    held_padding: f64,
+) -> Result<Checker, PipelineError> {
+    let attached = attached_box(
+        held,
+        &grasp.grasp.world_from_hand,
+        link_from_tcp,
+        &crate::execute::table_frame(grasp),
+    );
+    let world_from_link = grasp.grasp.world_from_hand * link_from_tcp.inverse();
+    let boxes: Vec<(Isometry3<f64>, Vector3<f64>)> = attached
+        .iter()
+        .flat_map(|obj| obj.shapes.iter())
+        .filter_map(|(link_from_shape, shape)| match shape {
+            ShapeSpec::Box { half_extents } => {
+                Some((world_from_link * link_from_shape, *half_extents))
+            }
+            _ => None,
+        })
+        .collect();
+    let ignore_all = |p: &Point3<f64>| {
+        ignore(p)
+            || boxes
+                .iter()
+                .any(|(pose, half)| inside_box(pose, half, held_padding, p))
+    };
+    let (world, _) = world_filtered(
         view,
         others,
         grasp,
         Some(&grasp.object_mask),
         settings,
         false,
-        ignore,
+        &ignore_all,
     )?;
-    let mut before = Checker::new(world_before, robot.clone());
-    crate::execute::allow_grasp_contact(&mut before);
-    before.allow("panda_link0", "table");
-    let mut after = Checker::new(world_after, robot.clone());
-    after.allow("panda_link0", "table");
-    Ok((before, after, held))
-}
-
-/// `after` with the held object attached as it sits in the hand of `grasp`.
-fn with_held(
-    after: &Checker,
-    held: &[Point3<f64>],
-    grasp: &GraspOutcome,
-    link_from_tcp: &Isometry3<f64>,
-) -> Result<Checker, PipelineError> {
-    let mut out = after.clone();
-    if let Some(obj) = attached_box(
-        held,
-        &grasp.grasp.world_from_hand,
-        link_from_tcp,
-        &crate::execute::table_frame(grasp),
-    ) {
+    let mut out = Checker::new(world, robot.clone());
+    out.allow("panda_link0", "table");
+    if let Some(obj) = attached {
         out.attach(&obj)
             .map_err(|e| component(Stage::Planning, e))?;
     }
@@ -271,14 +296,24 @@ pub fn plan_grasp(
     let (mut ik, link_from_tcp) = tcp_solver(robot, settings)?;
     let spheres = robot_spheres(robot, &start, filter.robot_padding)?;
     let ignore = |p: &Point3<f64>| inside_any(&spheres, p);
-    let (before, after_base, held) = grasp_checkers(view, others, grasp, robot, settings, &ignore)?;
+    let (before, held) = grasp_checkers(view, others, grasp, robot, settings, &ignore)?;
     let mut first_error = None;
     let mut ik_seconds = 0.0;
     for index in grasp_order(grasp) {
         let Some(candidate) = grasp.with_candidate(index) else {
             continue;
         };
-        let after = with_held(&after_base, &held, &candidate, &link_from_tcp)?;
+        let after = with_held(
+            view,
+            others,
+            &held,
+            &candidate,
+            robot,
+            settings,
+            &link_from_tcp,
+            &|p| ignore(p),
+            filter.held_padding,
+        )?;
         let attempt = reach_grasp(
             &mut ik,
             settings,
