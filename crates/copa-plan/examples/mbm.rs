@@ -31,6 +31,12 @@ fn main() {
     if let Some(r) = std::env::var("MBM_RES").ok().and_then(|r| r.parse().ok()) {
         settings.resolution = r;
     }
+    if let Some(n) = std::env::var("MBM_SHORTCUTS")
+        .ok()
+        .and_then(|r| r.parse().ok())
+    {
+        settings.shortcut_attempts = n;
+    }
     if std::env::var_os("MBM_HALTON").is_some() {
         settings.sampler = copa_plan::Sampler::Halton;
     }
@@ -72,8 +78,13 @@ fn main() {
             if r.solved() {
                 times.push(dt);
                 let t1 = Instant::now();
-                let _ = simplify(&checker, &r.path, &settings);
+                let (short, _) = simplify(&checker, &r.path, &settings);
                 simp.push(t1.elapsed().as_secs_f64() * 1e6);
+                LEN.with(|l| {
+                    let mut l = l.borrow_mut();
+                    l.0 += copa_plan::path_length(&short);
+                    l.1 += 1;
+                });
             } else {
                 failed.push(format!("{i}: {}", r.status));
             }
@@ -86,6 +97,13 @@ fn main() {
         all_simp.extend(simp);
     }
     report("all", &mut all, &mut all_simp);
+    let (sum, n) = LEN.with(|l| *l.borrow());
+    println!("mean simplified length {:.3}", sum / n.max(1) as f64);
+}
+
+thread_local! {
+    /// Sum and count of simplified path lengths.
+    static LEN: std::cell::RefCell<(f64, usize)> = const { std::cell::RefCell::new((0.0, 0)) };
 }
 
 fn report(name: &str, t: &mut [f64], s: &mut [f64]) {

@@ -1464,6 +1464,11 @@ impl Checker {
             pending,
             near,
         } = scratch;
+        // The end first, without growth (where a step most often fails), before the motion's
+        // paddings are worked out.
+        if !self.poses_in(b, chain, poses, |p| self.free(p)) {
+            return false;
+        }
         self.motion_pads(a, b, pads);
         q.resize(dof, 0.0);
         pending.clear();
@@ -1476,10 +1481,6 @@ impl Checker {
                 q[d] = a[d] + (b[d] - a[d]) * t;
             }
         };
-        // The end first, without growth (where a step most often fails).
-        if self.poses_in(b, chain, poses, |p| self.free_grown(p, pads, 0.0, all)) != Some(true) {
-            return false;
-        }
         if halving
             && self.attached.is_empty()
             && self.robot.links.len() <= 64
@@ -1738,11 +1739,23 @@ impl Checker {
 
     /// The paddings of the motion `a` to `b` (per unit of interval width).
     fn motion_pads(&self, a: &[f64], b: &[f64], pads: &mut Pads) {
-        let dq: Vec<f64> = a.iter().zip(b).map(|(x, y)| (y - x).abs()).collect();
+        const DQ: usize = 16;
+        let mut dq_stack = [0.0f64; DQ];
+        let mut dq_heap = Vec::new();
+        let dq: &mut [f64] = if a.len() <= DQ {
+            &mut dq_stack[..a.len()]
+        } else {
+            dq_heap.resize(a.len(), 0.0);
+            &mut dq_heap
+        };
+        for ((d, x), y) in dq.iter_mut().zip(a).zip(b) {
+            *d = (y - x).abs();
+        }
+        let dq: &[f64] = dq;
         // Half the motion (a middle stands for half an interval on either side), rounded up
         // when it becomes f32.
         let half = |coef: &[f64]| -> f32 {
-            let m: f64 = coef.iter().zip(&dq).map(|(c, d)| c * d).sum::<f64>() * 0.5;
+            let m: f64 = coef.iter().zip(dq).map(|(c, d)| c * d).sum::<f64>() * 0.5;
             (m as f32) * (1.0 + 1e-6) + 1e-9
         };
         pads.link.clear();
@@ -1761,18 +1774,25 @@ impl Checker {
             .extend(self.axes.iter().map(|j| (dq[j.var] as f32) * j.mult));
         pads.tail.clear();
         pads.share.clear();
-        for l in &self.robot.links {
-            for (k, j) in self.axes.iter().enumerate() {
-                let by = |x: &JointAxis| {
-                    l.sweep_by_joint
-                        .get(x.path)
-                        .copied()
-                        .unwrap_or(f64::INFINITY)
-                        * dq[x.var]
-                };
-                pads.share.push(by(j) as f32);
-                let tail: f64 = self.axes[k + 1..].iter().map(by).sum();
-                pads.tail.push((0.5 * tail) as f32);
+        pads.tail.resize(na * self.robot.links.len(), 0.0);
+        pads.share.resize(na * self.robot.links.len(), 0.0);
+        for (l, (share, tail)) in self.robot.links.iter().zip(
+            pads.share
+                .chunks_exact_mut(na.max(1))
+                .zip(pads.tail.chunks_exact_mut(na.max(1))),
+        ) {
+            // The sweeps of the joints after each joint, summed from the tip down.
+            let mut after = 0.0f64;
+            for (k, j) in self.axes.iter().enumerate().rev() {
+                let by = l
+                    .sweep_by_joint
+                    .get(j.path)
+                    .copied()
+                    .unwrap_or(f64::INFINITY)
+                    * dq[j.var];
+                share[k] = by as f32;
+                tail[k] = (0.5 * after) as f32;
+                after += by;
             }
         }
         debug_assert_eq!(pads.tail.len(), na * self.robot.links.len());
