@@ -16,7 +16,7 @@ use crate::error::{PlanError, Result};
 use crate::kin::Kin;
 use crate::moveit::{AttachedObject, Scene};
 use crate::robot::RobotCollision;
-use crate::world::{SPHERE_PAD, World, point_box_dist2};
+use crate::world::{BATCH, SPHERE_PAD, SphereBatch, World, point_box_dist2};
 
 /// Default motion resolution: samples per radian of joint-space (Euclidean) distance.
 pub const DEFAULT_RESOLUTION: f64 = 32.0;
@@ -337,7 +337,12 @@ pub struct Checker {
     axes: Vec<JointAxis>,
     /// Forward kinematics straight into f32 poses (`None` for a chain it cannot follow).
     kin: Option<Kin>,
+    /// Per geometry link, the radius of its bounding sphere.
+    bound_r: Vec<f32>,
 }
+
+/// Geometry links whose bound centres [`Checker::bound_centres`] keeps.
+const BOUNDS: usize = 32;
 
 /// A moving joint of the chain's path as the growth bound needs it.
 #[derive(Debug, Clone, Copy)]
@@ -382,6 +387,7 @@ impl Checker {
             motion_check: MotionCheck::Swept,
             axes: Vec::new(),
             kin: None,
+            bound_r: Vec::new(),
         };
         me.kin = Kin::new(me.robot.robot(), me.robot.chain());
         me.refresh();
@@ -573,6 +579,7 @@ impl Checker {
     /// Recomputes the pair lists after a change of the allowed collisions or attachments.
     fn refresh(&mut self) {
         let links = &self.robot.links;
+        self.bound_r = links.iter().map(|l| l.bound[3]).collect();
         let names: Vec<&str> = links.iter().map(|l| l.name.as_str()).collect();
         // Static links: their pose is the same at the limits and in the middle.
         let chain = self.robot.chain();
@@ -848,7 +855,15 @@ impl Checker {
             if coarse {
                 return Some(self.world.object_of(sub[0]));
             }
-            for s in &l.fine[c.start as usize..c.end as usize] {
+            let fine = &l.fine[c.start as usize..c.end as usize];
+            if fine.len() <= BATCH {
+                let batch = SphereBatch::place(pose, fine, pad);
+                if let Some(o) = self.world.batch_hit_among(&sub[..m], &batch) {
+                    return Some(o);
+                }
+                continue;
+            }
+            for s in fine {
                 if let Some(o) = self.world.hit_among(&sub[..m], place(pose, s), s[3] + pad) {
                     return Some(o);
                 }
@@ -878,6 +893,33 @@ impl Checker {
             }
         }
         None
+    }
+
+    /// The world centres of the first [`BOUNDS`] geometry links' bounding spheres at chain-link
+    /// poses `poses`.
+    #[inline(always)]
+    fn bound_centres(&self, poses: &[Pose32]) -> [[f32; 3]; BOUNDS] {
+        let mut out = [[0.0; 3]; BOUNDS];
+        for (o, l) in out.iter_mut().zip(&self.robot.links) {
+            *o = place(&poses[l.chain_link], &l.bound);
+        }
+        out
+    }
+
+    /// Whether the bounding spheres of links `i` and `j` (centres from
+    /// [`Checker::bound_centres`]), `j`'s grown by `pad`, are apart, so the links cannot touch:
+    /// the first test of [`Checker::links_touch_upto`]. False for links beyond [`BOUNDS`].
+    #[inline(always)]
+    fn bounds_apart(&self, centres: &[[f32; 3]; BOUNDS], i: usize, j: usize, pad: f32) -> bool {
+        match (
+            centres.get(i),
+            centres.get(j),
+            self.bound_r.get(i),
+            self.bound_r.get(j),
+        ) {
+            (Some(&a), Some(&b), Some(&ra), Some(&rb)) => !spheres_touch(a, ra, b, rb + pad),
+            _ => false,
+        }
     }
 
     /// Whether links `i` and `j` touch, the spheres of `j` grown by `pad` metres.
@@ -949,17 +991,27 @@ impl Checker {
                     return true;
                 }
                 let fine_b = &b.fine[cb.start as usize..cb.end as usize];
-                let mut placed = false;
+                let mut placed = None;
+                let mut placed_b = false;
                 for sa in &a.fine[ca.start as usize..ca.end as usize] {
                     let sac = place(pa, sa);
                     if !spheres_touch(sac, sa[3], cbc, cb.bound[3] + pad) {
                         continue;
                     }
-                    if !placed {
+                    if fine_b.len() <= BATCH {
+                        // b's group placed once, tested against each sphere of a in one pass.
+                        let batch =
+                            placed.get_or_insert_with(|| SphereBatch::place(pb, fine_b, pad));
+                        if batch.touches(sac, sa[3]) {
+                            return true;
+                        }
+                        continue;
+                    }
+                    if !placed_b {
                         for (slot, sb) in bf.iter_mut().zip(fine_b) {
                             *slot = place(pb, sb);
                         }
-                        placed = true;
+                        placed_b = true;
                     }
                     for (c, sb) in bf.iter().zip(fine_b) {
                         if spheres_touch(sac, sa[3], *c, sb[3] + pad) {
@@ -1227,8 +1279,10 @@ impl Checker {
                 return false;
             }
         }
+        let centres = self.bound_centres(poses);
         for &(i, j) in &self.self_pairs {
-            if self.links_touch(i as usize, j as usize, poses, 0.0) {
+            let (i, j) = (i as usize, j as usize);
+            if !self.bounds_apart(&centres, i, j, 0.0) && self.links_touch(i, j, poses, 0.0) {
                 return false;
             }
         }
@@ -1649,12 +1703,16 @@ impl Checker {
                 left.links |= 1 << i;
             }
         }
+        let centres = self.bound_centres(poses);
         for (k, &(i, j)) in self.self_pairs.iter().enumerate() {
             if !on.pair(k) {
                 continue;
             }
             let (i, j) = (i as usize, j as usize);
             let loose = pads.pair.get(k).map_or(f32::INFINITY, |p| p * w);
+            if self.bounds_apart(&centres, i, j, loose) {
+                continue;
+            }
             let hit = if tight_ok {
                 let (ci, cj) = (
                     self.robot.links[i].chain_link,

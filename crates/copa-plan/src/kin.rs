@@ -20,10 +20,60 @@ enum Motion {
     Slide([f64; 3]),
 }
 
+/// The fixed rotation of a joint origin, in the form that is cheapest to apply.
+#[derive(Debug, Clone, Copy)]
+enum Turn {
+    /// No rotation.
+    Identity,
+    /// A signed permutation (quarter turns about the axes): column `j` of the product is
+    /// column `col[j]` of the parent times `sign[j]`.
+    Quarter { col: [usize; 3], sign: [f64; 3] },
+    /// Any other rotation.
+    General,
+}
+
+impl Turn {
+    /// The cheapest form of `r`: entries within `1e-12` of 0 or ±1 count as exact (the
+    /// products then differ from the full ones by far less than f32 rounding).
+    fn of(r: &[[f64; 3]; 3]) -> Self {
+        const EPS: f64 = 1e-12;
+        let mut col = [0usize; 3];
+        let mut sign = [1.0f64; 3];
+        for j in 0..3 {
+            let mut found = None;
+            for (k, row) in r.iter().enumerate() {
+                let v = row[j];
+                if (v.abs() - 1.0).abs() < EPS {
+                    if found.is_some() {
+                        return Self::General;
+                    }
+                    found = Some((k, v.signum()));
+                } else if v.abs() >= EPS {
+                    return Self::General;
+                }
+            }
+            let Some((k, sg)) = found else {
+                return Self::General;
+            };
+            col[j] = k;
+            sign[j] = sg;
+        }
+        if col[0] == col[1] || col[1] == col[2] || col[0] == col[2] {
+            return Self::General;
+        }
+        if col == [0, 1, 2] && sign == [1.0; 3] {
+            Self::Identity
+        } else {
+            Self::Quarter { col, sign }
+        }
+    }
+}
+
 /// One joint of the path: its origin in the parent link and its motion.
 #[derive(Debug, Clone, Copy)]
 struct Step {
     r: [[f64; 3]; 3],
+    turn: Turn,
     t: [f64; 3],
     motion: Motion,
     var: usize,
@@ -65,6 +115,30 @@ impl Frame {
             for (j, x) in row.iter_mut().enumerate() {
                 *x = a[0] * r[0][j] + a[1] * r[1][j] + a[2] * r[2][j];
             }
+            *ot = a[0] * t[0] + a[1] * t[1] + a[2] * t[2] + st;
+        }
+        out
+    }
+
+    /// `self * (r, t)` for a rotation `r` of the given form.
+    #[inline(always)]
+    fn then_turn(&self, turn: Turn, r: &[[f64; 3]; 3], t: &[f64; 3]) -> Self {
+        let mut out = match turn {
+            Turn::General => return self.then(r, t),
+            Turn::Identity => *self,
+            Turn::Quarter { col, sign } => {
+                let mut out = *self;
+                for (o, a) in out.r.iter_mut().zip(&self.r) {
+                    *o = [
+                        a[col[0]] * sign[0],
+                        a[col[1]] * sign[1],
+                        a[col[2]] * sign[2],
+                    ];
+                }
+                out
+            }
+        };
+        for (ot, (a, st)) in out.t.iter_mut().zip(self.r.iter().zip(&self.t)) {
             *ot = a[0] * t[0] + a[1] * t[1] + a[2] * t[2] + st;
         }
         out
@@ -120,12 +194,14 @@ impl Kin {
             } else {
                 (0, 0.0, 0.0)
             };
+            let r = [
+                [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+                [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+                [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+            ];
             steps.push(Step {
-                r: [
-                    [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
-                    [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
-                    [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
-                ],
+                r,
+                turn: Turn::of(&r),
                 t: [tr.x, tr.y, tr.z],
                 motion,
                 var,
@@ -166,7 +242,7 @@ impl Kin {
         let mut f = Frame::IDENTITY;
         out[0] = Pose32::IDENTITY;
         for (k, (s, slot)) in self.steps.iter().zip(&mut out[1..]).enumerate() {
-            f = f.then(&s.r, &s.t);
+            f = f.then_turn(s.turn, &s.r, &s.t);
             let v = s.mult * q[s.var] + s.offset;
             let trig = || {
                 if short { sc[k] } else { copa_robot::sin_cos(v) }
@@ -248,5 +324,36 @@ mod tests {
         }
         // Both are f64 products rounded once to f32.
         assert!(worst < 1e-6, "{worst}");
+    }
+
+    #[test]
+    fn quarter_turns_are_applied_as_the_full_product() {
+        let robot = crate::RobotCollision::panda().expect("panda");
+        let kin = Kin::new(robot.robot(), robot.chain()).expect("kin");
+        // The Panda's joints 2 to 7 turn by quarter turns about x; the hand by -45 degrees.
+        let quarters = kin
+            .steps
+            .iter()
+            .filter(|s| matches!(s.turn, Turn::Quarter { .. }))
+            .count();
+        assert_eq!(quarters, 6);
+        assert!(kin.steps.iter().any(|s| matches!(s.turn, Turn::General)));
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        for s in &kin.steps {
+            for _ in 0..50 {
+                let mut f = Frame::IDENTITY;
+                let (sn, cs) = rng.random::<f64>().sin_cos();
+                f.r = [[cs, -sn, 0.0], [sn, cs, 0.0], [0.0, 0.0, 1.0]];
+                f = f.then(&s.r, &[0.0; 3]);
+                f.t = [rng.random(), rng.random(), rng.random()];
+                let (a, b) = (f.then(&s.r, &s.t), f.then_turn(s.turn, &s.r, &s.t));
+                for i in 0..3 {
+                    assert!((a.t[i] - b.t[i]).abs() < 1e-12);
+                    for j in 0..3 {
+                        assert!((a.r[i][j] - b.r[i][j]).abs() < 1e-12);
+                    }
+                }
+            }
+        }
     }
 }

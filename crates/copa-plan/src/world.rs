@@ -94,7 +94,17 @@ pub struct World {
     /// `items` in hierarchy order.
     sorted: Vec<Obstacle>,
     nodes: Vec<Node>,
+    /// For worlds of at most [`FLAT`] shapes, the bounding boxes of `sorted` in blocks of
+    /// [`FLAT_LANES`], lane by lane (`[lo x, lo y, lo z, hi x, hi y, hi z]`), scanned whole
+    /// instead of walking the hierarchy; empty for larger worlds.
+    flat: Vec<[[f32; FLAT_LANES]; 6]>,
 }
+
+/// Worlds of at most this many shapes are scanned flat (see `World::flat`).
+const FLAT: usize = 64;
+
+/// Shapes per block of the flat scan.
+const FLAT_LANES: usize = 8;
 
 impl std::fmt::Debug for World {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -476,6 +486,7 @@ impl World {
     fn rebuild(&mut self) {
         self.sorted = self.items.clone();
         self.nodes.clear();
+        self.flat.clear();
         if self.sorted.is_empty() {
             return;
         }
@@ -487,6 +498,19 @@ impl World {
         });
         let n = self.sorted.len();
         self.build(0, 0, n);
+        if n <= FLAT {
+            for chunk in self.sorted.chunks(FLAT_LANES) {
+                // Unused lanes: a box far from everything.
+                let mut block = [[FAR; FLAT_LANES]; 6];
+                for (k, o) in chunk.iter().enumerate() {
+                    for a in 0..3 {
+                        block[a][k] = o.lo[a];
+                        block[3 + a][k] = o.hi[a];
+                    }
+                }
+                self.flat.push(block);
+            }
+        }
     }
 
     fn build(&mut self, node: usize, start: usize, end: usize) {
@@ -548,6 +572,32 @@ impl World {
         }
         let r = r + SPHERE_PAD;
         let r2 = r * r;
+        if !self.flat.is_empty() {
+            // Every bounding box at once, block by block; the shapes whose box the sphere
+            // reaches, in order, get the exact test.
+            for (b, block) in self.flat.iter().enumerate() {
+                let mut mask = 0u32;
+                // Lane by lane over six arrays, so that it runs as vector instructions.
+                #[allow(clippy::needless_range_loop)]
+                for k in 0..FLAT_LANES {
+                    let mut d2 = 0.0;
+                    for a in 0..3 {
+                        let d = (block[a][k] - c[a]).max(0.0).max(c[a] - block[3 + a][k]);
+                        d2 += d * d;
+                    }
+                    mask |= u32::from(d2 <= r2) << k;
+                }
+                while mask != 0 {
+                    let i = b * FLAT_LANES + mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    let o = &self.sorted[i];
+                    if !skip(o.object) && self.prim_hit(&o.prim, c, r, r2) && hit(i).is_break() {
+                        return true;
+                    }
+                }
+            }
+            return true;
+        }
         let mut stack = [0u32; 64];
         let mut top = 1usize;
         while top > 0 {
@@ -656,6 +706,75 @@ impl World {
         for &i in cands {
             let o = &self.sorted[i as usize];
             if box_dist2(c, o.lo, o.hi) <= r2 && self.prim_hit(&o.prim, c, r, r2) {
+                return Some(o.object);
+            }
+        }
+        None
+    }
+
+    /// The object of the first candidate that touches one of the spheres of `batch` (each
+    /// radius padded by [`SPHERE_PAD`]): [`World::hit_among`] for a group of spheres at once,
+    /// each shape tested against every lane in one pass with the same arithmetic as
+    /// [`World::prim_hit`], so the answer is "free" exactly when every sphere's is.
+    #[inline]
+    pub(crate) fn batch_hit_among(&self, cands: &[u32], batch: &SphereBatch) -> Option<u32> {
+        let mut r = [0.0f32; BATCH];
+        let mut r2 = [0.0f32; BATCH];
+        for k in 0..BATCH {
+            r[k] = batch.r[k] + SPHERE_PAD;
+            r2[k] = r[k] * r[k];
+        }
+        let (x, y, z) = (&batch.x, &batch.y, &batch.z);
+        for &i in cands {
+            let o = &self.sorted[i as usize];
+            let hit = match o.prim {
+                Prim::Aabb { lo, hi } => {
+                    let mut any = false;
+                    for k in 0..BATCH {
+                        let d2 = box_dist2([x[k], y[k], z[k]], lo, hi);
+                        any |= d2 <= r2[k];
+                    }
+                    any
+                }
+                Prim::Box { inv, half } => {
+                    let mut any = false;
+                    for k in 0..BATCH {
+                        let p = inv.apply([x[k], y[k], z[k]]);
+                        let mut d2 = 0.0;
+                        for a in 0..3 {
+                            let d = (p[a].abs() - half[a]).max(0.0);
+                            d2 += d * d;
+                        }
+                        any |= d2 <= r2[k];
+                    }
+                    any
+                }
+                Prim::Sphere { c: sc, r: rs } => {
+                    let mut any = false;
+                    for k in 0..BATCH {
+                        let d = [x[k] - sc[0], y[k] - sc[1], z[k] - sc[2]];
+                        let rr = r[k] + rs;
+                        any |= d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= rr * rr;
+                    }
+                    any
+                }
+                Prim::Cylinder { inv, r: rc, hh } => {
+                    let mut any = false;
+                    for k in 0..BATCH {
+                        let p = inv.apply([x[k], y[k], z[k]]);
+                        let radial = (p[0] * p[0] + p[1] * p[1]).sqrt();
+                        let dr = (radial - rc).max(0.0);
+                        let dz = (p[2].abs() - hh).max(0.0);
+                        any |= dr * dr + dz * dz <= r2[k];
+                    }
+                    any
+                }
+                Prim::Capsule { .. } | Prim::Mesh { .. } => (0..batch.n).any(|k| {
+                    let c = [x[k], y[k], z[k]];
+                    box_dist2(c, o.lo, o.hi) <= r2[k] && self.prim_hit(&o.prim, c, r[k], r2[k])
+                }),
+            };
+            if hit {
                 return Some(o.object);
             }
         }
@@ -995,6 +1114,62 @@ pub(crate) fn exact_pose(shape: &ShapeSpec, pose: &Isometry3<f64>) -> Isometry3<
     }
 }
 
+/// Lanes of a [`SphereBatch`] (the largest group of fine spheres of a link fits).
+pub(crate) const BATCH: usize = 24;
+
+/// Up to [`BATCH`] spheres in the world frame, stored lane by lane for
+/// [`World::batch_hit_among`]; lanes from `n` on hold a point of radius 0 far from any shape.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SphereBatch {
+    pub x: [f32; BATCH],
+    pub y: [f32; BATCH],
+    pub z: [f32; BATCH],
+    /// Radii (before [`SPHERE_PAD`]).
+    pub r: [f32; BATCH],
+    pub n: usize,
+}
+
+/// Where unused lanes of a [`SphereBatch`] sit: far from every shape, and small enough that
+/// squares and sums stay finite.
+const FAR: f32 = 1e15;
+
+impl SphereBatch {
+    /// `spheres` (`[x, y, z, r]` in the frame of `pose`, at most [`BATCH`]) placed by `pose`,
+    /// every radius grown by `grow`.
+    #[inline(always)]
+    pub(crate) fn place(pose: &Pose32, spheres: &[[f32; 4]], grow: f32) -> Self {
+        debug_assert!(spheres.len() <= BATCH);
+        let mut b = Self {
+            x: [FAR; BATCH],
+            y: [FAR; BATCH],
+            z: [FAR; BATCH],
+            r: [0.0; BATCH],
+            n: spheres.len().min(BATCH),
+        };
+        for (k, s) in spheres.iter().take(BATCH).enumerate() {
+            let p = pose.apply([s[0], s[1], s[2]]);
+            b.x[k] = p[0];
+            b.y[k] = p[1];
+            b.z[k] = p[2];
+            b.r[k] = s[3] + grow;
+        }
+        b
+    }
+
+    /// Whether the sphere `c`, `r` touches one of the batch's spheres (the radii summed and
+    /// padded by [`SPHERE_PAD`], as the single-sphere test of the checker does).
+    #[inline(always)]
+    pub(crate) fn touches(&self, c: [f32; 3], r: f32) -> bool {
+        let mut any = false;
+        for k in 0..BATCH {
+            let d = [c[0] - self.x[k], c[1] - self.y[k], c[2] - self.z[k]];
+            let rr = r + self.r[k] + SPHERE_PAD;
+            any |= d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= rr * rr;
+        }
+        any
+    }
+}
+
 /// Squared distance from a point to an axis-aligned box.
 #[inline(always)]
 pub(crate) fn box_dist2(c: [f32; 3], lo: [f32; 3], hi: [f32; 3]) -> f32 {
@@ -1228,5 +1403,144 @@ mod tests {
             hits > 100 && grown_hits > hits,
             "{hits} contacts, {grown_hits} grown"
         );
+    }
+
+    #[test]
+    fn batched_sphere_tests_agree_with_single_spheres_and_parry() {
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(21);
+        let mut w = World::new();
+        let cloud: Vec<Point3<f64>> = (0..40)
+            .map(|_| {
+                Point3::new(
+                    rng.random_range(0.1..0.3),
+                    rng.random_range(-0.1..0.1),
+                    rng.random_range(-0.02..0.02),
+                )
+            })
+            .collect();
+        w.add_point_cloud("cloud", &cloud, 0.02).expect("cloud");
+        for k in 0..3 {
+            let (mut pose, half) = random_box(&mut rng);
+            pose.translation.vector.x -= 0.2 * k as f64;
+            w.add_box(&format!("box{k}"), &pose, half).expect("box");
+        }
+        w.add_sphere("ball", Point3::new(0.0, 0.1, 0.08), 0.03)
+            .expect("sphere");
+        w.add_cylinder(
+            "cylinder",
+            &Isometry3::new(Vector3::new(0.05, -0.1, 0.0), Vector3::new(0.4, -0.2, 0.1)),
+            0.03,
+            0.06,
+        )
+        .expect("cylinder");
+        w.add_capsule(
+            "capsule",
+            &Isometry3::translation(-0.1, 0.0, 0.1),
+            0.02,
+            0.05,
+        )
+        .expect("capsule");
+        w.add_trimesh(
+            "mesh",
+            &Isometry3::identity(),
+            vec![
+                Point3::new(-0.05, 0.2, 0.0),
+                Point3::new(0.05, 0.2, 0.0),
+                Point3::new(0.0, 0.25, 0.05),
+                Point3::new(0.0, 0.2, 0.08),
+            ],
+            vec![[0, 1, 2], [0, 2, 3], [1, 3, 2], [0, 3, 1]],
+        )
+        .expect("trimesh");
+        let all: Vec<u32> = (0..w.sorted.len() as u32).collect();
+        let (mut hits, mut exact_hits) = (0, 0);
+        for _ in 0..3000 {
+            // A group of spheres near one random point, placed by a random pose.
+            let (pose, _) = random_box(&mut rng);
+            let mut pose = pose32_from_iso(&pose);
+            pose.t = [
+                rng.random_range(-0.35..0.35),
+                rng.random_range(-0.2..0.3),
+                rng.random_range(-0.1..0.15),
+            ];
+            let n = rng.random_range(1..=BATCH);
+            let spheres: Vec<[f32; 4]> = (0..n)
+                .map(|_| {
+                    [
+                        rng.random_range(-0.05..0.05),
+                        rng.random_range(-0.05..0.05),
+                        rng.random_range(-0.05..0.05),
+                        rng.random_range(0.002..0.03),
+                    ]
+                })
+                .collect();
+            let grow = if rng.random::<bool>() { 0.0 } else { 0.01 };
+            let batch = SphereBatch::place(&pose, &spheres, grow);
+            let ours = w.batch_hit_among(&all, &batch).is_some();
+            let single = spheres.iter().any(|s| {
+                let c = pose.apply([s[0], s[1], s[2]]);
+                w.hit_among(&all, c, s[3] + grow).is_some()
+            });
+            assert_eq!(ours, single, "batched and single tests differ");
+            let exact = spheres.iter().any(|s| {
+                let c = pose.apply([s[0], s[1], s[2]]);
+                w.ball_exact(c, s[3] + grow, |_| false).is_some()
+            });
+            if exact {
+                exact_hits += 1;
+                assert!(ours, "missed a contact parry finds");
+            }
+            hits += usize::from(ours);
+        }
+        assert!(
+            exact_hits > 300 && hits < 2900,
+            "{exact_hits} exact contacts, {hits} batched"
+        );
+    }
+
+    #[test]
+    fn flat_and_hierarchical_scans_find_every_touching_shape() {
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(34);
+        for shapes in [5, FLAT, 3 * FLAT] {
+            let mut w = World::new();
+            for k in 0..shapes {
+                let (mut pose, half) = random_box(&mut rng);
+                pose.translation.vector = Vector3::new(
+                    rng.random_range(-0.5..0.5),
+                    rng.random_range(-0.5..0.5),
+                    rng.random_range(-0.5..0.5),
+                );
+                if k % 3 == 0 {
+                    w.add_sphere(&format!("s{k}"), pose.translation.vector.into(), half.x)
+                        .expect("sphere");
+                } else {
+                    w.add_box(&format!("b{k}"), &pose, half).expect("box");
+                }
+            }
+            assert_eq!(w.flat.is_empty(), shapes > FLAT);
+            let mut found = 0;
+            for _ in 0..2000 {
+                let c = [
+                    rng.random_range(-0.6..0.6f32),
+                    rng.random_range(-0.6..0.6f32),
+                    rng.random_range(-0.6..0.6f32),
+                ];
+                let r = rng.random_range(0.0..0.1f32);
+                let rp = r + SPHERE_PAD;
+                let brute: Vec<u32> = (0..w.sorted.len() as u32)
+                    .filter(|&i| w.prim_hit(&w.sorted[i as usize].prim, c, rp, rp * rp))
+                    .collect();
+                let mut out = [0u32; 3 * FLAT];
+                let n = w.collect(c, r, |_| false, &mut out);
+                let mut got = out[..n.min(out.len())].to_vec();
+                got.sort_unstable();
+                assert_eq!(got, brute, "shapes touching a sphere of {r} at {c:?}");
+                assert_eq!(w.sphere_hit(c, r, |_| false).is_some(), !brute.is_empty());
+                let exact = w.ball_exact(c, r, |_| false).is_some();
+                assert!(!exact || !brute.is_empty(), "missed a contact parry finds");
+                found += usize::from(!brute.is_empty());
+            }
+            assert!(found > 10, "{found} contacts among {shapes} shapes");
+        }
     }
 }
