@@ -84,6 +84,7 @@ fn main() {
                     let mut l = l.borrow_mut();
                     l.0 += copa_plan::path_length(&short);
                     l.1 += 1;
+                    l.2 += short.len();
                 });
             } else {
                 failed.push(format!("{i}: {}", r.status));
@@ -97,13 +98,18 @@ fn main() {
         all_simp.extend(simp);
     }
     report("all", &mut all, &mut all_simp);
-    let (sum, n) = LEN.with(|l| *l.borrow());
-    println!("mean simplified length {:.3}", sum / n.max(1) as f64);
+    let (sum, n, waypoints) = LEN.with(|l| *l.borrow());
+    println!(
+        "mean simplified length {:.3}, waypoints {:.2}",
+        sum / n.max(1) as f64,
+        waypoints as f64 / n.max(1) as f64
+    );
 }
 
 thread_local! {
-    /// Sum and count of simplified path lengths.
-    static LEN: std::cell::RefCell<(f64, usize)> = const { std::cell::RefCell::new((0.0, 0)) };
+    /// Sum of simplified path lengths, their count, and the sum of their waypoints.
+    static LEN: std::cell::RefCell<(f64, usize, usize)> =
+        const { std::cell::RefCell::new((0.0, 0, 0)) };
 }
 
 fn report(name: &str, t: &mut [f64], s: &mut [f64]) {
