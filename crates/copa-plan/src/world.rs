@@ -781,7 +781,7 @@ impl World {
         None
     }
 
-    #[inline]
+    #[inline(always)]
     fn prim_hit(&self, prim: &Prim, c: [f32; 3], r: f32, r2: f32) -> bool {
         match *prim {
             Prim::Aabb { lo, hi } => box_dist2(c, lo, hi) <= r2,
@@ -819,13 +819,18 @@ impl World {
                 let rr = r + rc;
                 d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= rr * rr
             }
-            Prim::Mesh { exact } => {
-                let (pose, shape) = &self.exact[exact as usize];
-                let ball = Ball::new(r);
-                let at = PIso::translation(c[0], c[1], c[2]);
-                parry3d::query::intersection_test(&at, &ball, pose, shape.as_ref()).unwrap_or(true)
-            }
+            Prim::Mesh { exact } => self.mesh_hit(exact, c, r),
         }
+    }
+
+    /// [`World::prim_hit`] for a mesh (parry's test; kept out of line so that the closed-form
+    /// cases inline at every call).
+    #[inline(never)]
+    fn mesh_hit(&self, exact: u32, c: [f32; 3], r: f32) -> bool {
+        let (pose, shape) = &self.exact[exact as usize];
+        let ball = Ball::new(r);
+        let at = PIso::translation(c[0], c[1], c[2]);
+        parry3d::query::intersection_test(&at, &ball, pose, shape.as_ref()).unwrap_or(true)
     }
 
     /// Whether a sphere (world frame) touches any object; returns the first object's id.
