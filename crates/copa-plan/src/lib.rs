@@ -41,9 +41,11 @@
 //! tests an interval of a motion at its middle with every sphere grown by half the interval's
 //! worth of that bound (for a link near an obstacle the bound is tightened with its actual
 //! distances from the joint axes at the middle; for self pairs only the joints between the two
-//! links count). A free grown test proves the whole interval free. The whole motion is the first
-//! interval; intervals are halved, breadth first, and each part (a link against the world, or a
-//! self pair) is dropped from the halves of an interval over which it is proven free, so a
+//! links count). A free grown test proves the whole interval free. The first intervals are the
+//! fewest equal ones (a power of two) in which no part grows by more than 20 cm, visited in
+//! bisection order; intervals are halved, breadth first, and each part (a link against the
+//! world, or a self pair) is dropped from the halves of an interval over which it is proven
+//! free, so a
 //! motion far from every obstacle is proven by a handful of configurations and one that passes
 //! near a shape by as many as its clearance needs; a part still unproven when the growth is
 //! below 20 um refuses the motion. So a returned path passes [`validate_path`] at any
