@@ -321,6 +321,8 @@ impl Tree {
     }
     /// The node closest to `x` (the first of equals): a linear scan over the f32 copies, eight
     /// nodes at a time (which the compiler vectorises), or over the f64 nodes for long chains.
+    /// Each lane keeps its own best node over the blocks (no reduction across lanes inside the
+    /// loop); the lanes are compared once at the end.
     fn nearest(&self, x: &[f64]) -> usize {
         let mut best = 0;
         if self.dof <= LANES {
@@ -329,6 +331,8 @@ impl Tree {
                 *r = *v as f32;
             }
             let mut best_d = f32::INFINITY;
+            let mut lane_d = [f32::INFINITY; LANES];
+            let mut lane_block = [0u32; LANES];
             for (b, block) in self.q32.iter().enumerate() {
                 let mut e = [[0.0f32; LANES]; LANES];
                 for ((er, row), tv) in e.iter_mut().zip(block).zip(&t) {
@@ -343,14 +347,18 @@ impl Tree {
                         + (e[1][k] + e[5][k])
                         + ((e[2][k] + e[6][k]) + (e[3][k] + e[7][k]));
                 }
-                let least = dist.iter().fold(f32::INFINITY, |m, &d| m.min(d));
-                if least < best_d {
-                    for (k, &d) in dist.iter().enumerate() {
-                        if d < best_d {
-                            best_d = d;
-                            best = b * LANES + k;
-                        }
-                    }
+                for k in 0..LANES {
+                    let closer = dist[k] < lane_d[k];
+                    lane_d[k] = if closer { dist[k] } else { lane_d[k] };
+                    lane_block[k] = if closer { b as u32 } else { lane_block[k] };
+                }
+            }
+            // The smallest distance; among the lanes that reach it, the first node.
+            for k in 0..LANES {
+                let i = lane_block[k] as usize * LANES + k;
+                if lane_d[k] < best_d || (lane_d[k] == best_d && i < best) {
+                    best_d = lane_d[k];
+                    best = i;
                 }
             }
             return best;
@@ -819,4 +827,49 @@ pub fn rrt_connect(
         goal_index: None,
         search: 0,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_is_the_first_closest_node() {
+        let mut rng = Pcg64Mcg::seed_from_u64(9);
+        for (dof, nodes) in [(7, 1), (7, 5), (7, 8), (7, 203), (3, 40), (12, 30)] {
+            let mut tree = Tree::new(dof);
+            let mut all: Vec<Vec<f64>> = Vec::new();
+            for i in 0..nodes {
+                // Some nodes repeat an earlier one, so that ties occur.
+                let q: Vec<f64> = if i > 2 && rng.random::<f64>() < 0.2 {
+                    all[rng.random_range(0..all.len())].clone()
+                } else {
+                    (0..dof).map(|_| rng.random_range(-3.0..3.0)).collect()
+                };
+                tree.push(&q, 0);
+                all.push(q);
+            }
+            for _ in 0..300 {
+                let x: Vec<f64> = if rng.random::<f64>() < 0.3 {
+                    all[rng.random_range(0..all.len())].clone()
+                } else {
+                    (0..dof).map(|_| rng.random_range(-3.5..3.5)).collect()
+                };
+                let got = tree.nearest(&x);
+                let d = |q: &[f64]| distance(q, &x);
+                let best = all.iter().map(|q| d(q)).fold(f64::INFINITY, f64::min);
+                // The f32 scan may pick another node only within f32 rounding of the best, and
+                // never a later one of exact equals.
+                assert!(
+                    d(&all[got]) <= best + 1e-5,
+                    "dof {dof}: node {got} is not closest"
+                );
+                let first_equal = all.iter().position(|q| *q == all[got]).expect("node");
+                assert_eq!(
+                    got, first_equal,
+                    "a later copy of node {first_equal} was chosen"
+                );
+            }
+        }
+    }
 }
