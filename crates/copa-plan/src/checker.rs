@@ -201,17 +201,24 @@ pub struct CheckScratch {
     q: Vec<f64>,
     /// Intervals `[t0, t1]` of a motion still to be proven free, with the parts to test.
     pending: Vec<(f64, f64, Parts)>,
-    /// Per geometry link, the shapes it can reach during the motion being tested.
+    /// Lists of [`Near`] shapes, one per geometry link a set: set 0 for the whole motion being
+    /// tested, then one for every interval the halving split (its halves look there only).
     near: Vec<Near>,
+    /// The set of lists an interval being tested hands to its halves.
+    fresh: Vec<Near>,
+    /// Intervals of the halving still to test: `[t0, t1]`, the parts to test and the set of
+    /// [`Near`] lists to look in.
+    halves: Vec<(f64, f64, Parts, u32)>,
 }
 
 /// Most shapes kept in a [`Near`] list.
 const NEAR: usize = 16;
 
-/// The shapes (hierarchy-order indices) that a link's bound, grown by its sweep over a whole
-/// motion, touches at the motion's middle: every sphere of the link at any point of the motion,
-/// grown by the sweep of any interval of it, lies inside that grown bound, so the link's tests
-/// within the motion need no other shape. `count > NEAR` when there were too many to keep.
+/// The shapes (hierarchy-order indices) that a link's bound, grown by its sweep over an
+/// interval of a motion, touches at the interval's middle: every sphere of the link at any point
+/// of the interval, grown by the sweep of any interval inside it, lies inside that grown bound,
+/// so the link's tests within the interval need no other shape. `count > NEAR` when there were
+/// too many to keep.
 #[derive(Debug, Clone, Copy)]
 struct Near {
     count: usize,
@@ -219,6 +226,12 @@ struct Near {
 }
 
 impl Near {
+    /// No shapes.
+    const EMPTY: Self = Self {
+        count: 0,
+        shapes: [0; NEAR],
+    };
+
     /// The kept list, or `None` when it overflowed.
     #[inline(always)]
     fn list(&self) -> Option<&[u32]> {
@@ -794,14 +807,17 @@ impl Checker {
         loose: f32,
         tight: impl FnOnce() -> f32,
     ) -> Option<u32> {
-        self.link_world_upto(i, pose, loose, tight, f32::INFINITY, None)
+        self.link_world_upto(i, pose, loose, tight, f32::INFINITY, None, None)
     }
 
     /// [`Checker::link_world_tight`] that stops at the groups when the growth exceeds
     /// `coarse_above` (a group that touches a shape counts as a contact of its object, so the
     /// answer is still conservative), among the shapes `near` when given (a superset of those
-    /// the grown bound can touch) instead of the whole world.
+    /// the grown bound can touch) instead of the whole world. When `keep` is given it receives
+    /// the shapes the bound grown by `loose` touches (its count exceeds [`NEAR`] when they were
+    /// too many to list; it is left unset when that bound touches nothing).
     #[inline]
+    #[allow(clippy::too_many_arguments)]
     fn link_world_upto(
         &self,
         i: usize,
@@ -810,9 +826,10 @@ impl Checker {
         tight: impl FnOnce() -> f32,
         coarse_above: f32,
         near: Option<&[u32]>,
+        keep: Option<&mut Near>,
     ) -> Option<u32> {
         let pad = loose;
-        const MAX: usize = 16;
+        const MAX: usize = NEAR;
         let l = &self.robot.links[i];
         let skip = &self.link_skip[i];
         let skip_fn = |o: u32| !skip.is_empty() && skip.binary_search(&o).is_ok();
@@ -828,6 +845,12 @@ impl Checker {
         };
         if n == 0 {
             return None;
+        }
+        if let Some(k) = keep {
+            k.count = n;
+            if n <= MAX {
+                k.shapes[..n].copy_from_slice(&cands[..n]);
+            }
         }
         let tight = tight();
         let pad = if tight < pad {
@@ -1527,6 +1550,8 @@ impl Checker {
             q,
             pending,
             near,
+            fresh,
+            halves,
         } = scratch;
         // The end first, without growth (where a step most often fails), before the motion's
         // paddings are worked out.
@@ -1560,6 +1585,7 @@ impl Checker {
                 .next_power_of_two()
                 .min(MAX_FIRST);
             let bits = first.trailing_zeros();
+            halves.clear();
             for i in 0..first {
                 let k = if bits == 0 {
                     0
@@ -1567,16 +1593,22 @@ impl Checker {
                     ((i.reverse_bits() >> (usize::BITS - bits)) + first / 2) % first
                 };
                 let n = first as f64;
-                pending.push((k as f64 / n, (k + 1) as f64 / n, all));
+                halves.push((k as f64 / n, (k + 1) as f64 / n, all, 0));
             }
+            // An interval's halves look only at the shapes its links' grown bounds touched.
+            let nl = self.robot.links.len();
+            fresh.clear();
+            fresh.resize(nl, Near::EMPTY);
             let mut head = 0;
-            while let Some(&(t0, t1, on)) = pending.get(head) {
+            while let Some(&(t0, t1, on, set)) = halves.get(head) {
                 head += 1;
                 let tm = 0.5 * (t0 + t1);
                 let w = (t1 - t0) as f32;
                 lerp(q, tm);
-                let outcome =
-                    self.poses_in(q, chain, poses, |p| self.prove_parts(p, pads, w, on, near));
+                let lists = &near[set as usize * nl..(set as usize + 1) * nl];
+                let outcome = self.poses_in(q, chain, poses, |p| {
+                    self.prove_parts(p, pads, w, on, lists, fresh)
+                });
                 match outcome {
                     None => return false,
                     Some(left) if left.links == 0 && left.pairs == 0 => {}
@@ -1584,8 +1616,15 @@ impl Checker {
                         if pads.max * w <= MIN_PAD {
                             return false;
                         }
-                        pending.push((t0, tm, left));
-                        pending.push((tm, t1, left));
+                        let child = if left.links == 0 {
+                            set
+                        } else {
+                            let k = (near.len() / nl) as u32;
+                            near.extend_from_slice(fresh);
+                            k
+                        };
+                        halves.push((t0, tm, left, child));
+                        halves.push((tm, t1, left, child));
                     }
                 }
             }
@@ -1690,6 +1729,7 @@ impl Checker {
         w: f32,
         on: Parts,
         near: &[Near],
+        fresh: &mut [Near],
     ) -> Option<Parts> {
         let tight_ok = pads.tail.len() == self.axes.len() * self.robot.links.len();
         let coarse_above = COARSE_ABOVE;
@@ -1703,6 +1743,7 @@ impl Checker {
             let pose = &poses[l.chain_link];
             let loose = pads.link.get(i).map_or(f32::INFINITY, |p| p * w);
             let list = near.get(i).and_then(Near::list);
+            let mut keep = Near::EMPTY;
             let hit = if tight_ok {
                 self.link_world_upto(
                     i,
@@ -1711,13 +1752,26 @@ impl Checker {
                     || self.tight_pad_at(i, poses, pads, w, 0, ax()),
                     coarse_above,
                     list,
+                    Some(&mut keep),
                 )
             } else {
-                self.link_world_upto(i, pose, loose, || loose, coarse_above, list)
+                self.link_world_upto(
+                    i,
+                    pose,
+                    loose,
+                    || loose,
+                    coarse_above,
+                    list,
+                    Some(&mut keep),
+                )
             };
             if hit.is_some() {
+                // A hit means the loose bound touched something, so `keep` was set.
+                if let Some(slot) = fresh.get_mut(i) {
+                    *slot = keep;
+                }
                 if self
-                    .link_world_upto(i, pose, 0.0, || 0.0, f32::INFINITY, list)
+                    .link_world_upto(i, pose, 0.0, || 0.0, f32::INFINITY, list, None)
                     .is_some()
                 {
                     return None;
