@@ -71,21 +71,29 @@ def test_an_episode_grounded_on_the_view_after_the_grasp_succeeds():
     assert o.stage is None and o.timings["execute_motion"] > 0
 
 
+def _grasp_planned(task: str, seed: int):
+    """A scene with its O0 observed, the oracle, the grasp and its plan: (scene, world, var,
+    settings, camera, vlm, grasp, plan); close the scene."""
+    from copa.sim import episode as ep
+
+    scene = ep.load(task, seed)
+    world, var = scene.world, scene.variation
+    settings = copa.PipelineSettings(seed=seed)
+    cam, ids = ep.frame(world, "front")
+    vlm = ep._oracle(copa, cam, ids, world, var, settings, None, None)
+    grasp = copa.grasp(vlm, var.instruction, cam, settings)
+    plan = copa.plan_grasp(cam, grasp, start=world.joints(), seed=seed)
+    return scene, world, var, settings, cam, vlm, grasp, plan
+
+
 def test_the_grasp_executed_is_handed_back():
     _skip_without_pipeline("test_the_grasp_executed_is_handed_back")
-    from copa.sim import episode as ep
     import numpy as np
 
     # Sweep variation 0: the best candidate tilts a finger into the table; plan_grasp falls back
     # to another candidate inside the handle and hands back that grasp, its own lift included.
-    scene = ep.load("sweep", 0)
+    scene, world, var, settings, cam, vlm, grasp, plan = _grasp_planned("sweep", 0)
     try:
-        world, var = scene.world, scene.variation
-        settings = copa.PipelineSettings(seed=0)
-        cam, ids = ep.frame(world, "front")
-        vlm = ep._oracle(copa, cam, ids, world, var, settings, None, None)
-        grasp = copa.grasp(vlm, var.instruction, cam, settings)
-        plan = copa.plan_grasp(cam, grasp, start=world.joints(), seed=0)
         used = plan.grasp
         assert isinstance(used, copa.Grasp)
         assert not np.allclose(np.asarray(used.world_from_hand), np.asarray(grasp.world_from_hand))
@@ -110,14 +118,8 @@ def test_the_held_object_is_measured_in_the_hand():
     # about a centimetre on the lift. Registering its O0 points to O1 measures that as the
     # simulator's body poses give it (a point-to-plane fit alone slides the thin handle 1 cm
     # sideways), and the motion and the grasp follow.
-    scene = ep.load("spoon", 7)
+    scene, world, var, settings, cam, vlm, grasp, plan = _grasp_planned("spoon", 7)
     try:
-        world, var = scene.world, scene.variation
-        settings = copa.PipelineSettings(seed=7)
-        cam, ids = ep.frame(world, "front")
-        vlm = ep._oracle(copa, cam, ids, world, var, settings, None, None)
-        grasp = copa.grasp(vlm, var.instruction, cam, settings)
-        plan = copa.plan_grasp(cam, grasp, start=world.joints(), seed=7)
         grasp = plan.grasp or grasp
         motion = copa.motion(vlm, var.instruction, cam, grasp, settings, same_view=True)
         before = world.body_pose("spoon")

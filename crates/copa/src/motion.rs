@@ -694,29 +694,34 @@ fn held_vector(
     hand: &Point3<f64>,
 ) -> PartElement {
     match (element, rest) {
-        (
-            PartElement::Vector {
-                tail,
-                tip,
-                direction,
-                tail_pixel,
-                tip_pixel,
-            },
-            Some(rest),
-        ) => {
+        (PartElement::Vector { tail, tip, .. }, Some(rest)) => {
             if (tip - rest).norm() < (tail - rest).norm() {
-                PartElement::Vector {
-                    tail: tip,
-                    tip: tail,
-                    direction: -direction,
-                    tail_pixel: tip_pixel,
-                    tip_pixel: tail_pixel,
-                }
+                reversed(element)
             } else {
                 element
             }
         }
         _ => pointing_away(element, hand),
+    }
+}
+
+/// A vector element turned end for end (a surface as it is).
+fn reversed(element: PartElement) -> PartElement {
+    match element {
+        PartElement::Vector {
+            tail,
+            tip,
+            direction,
+            tail_pixel,
+            tip_pixel,
+        } => PartElement::Vector {
+            tail: tip,
+            tip: tail,
+            direction: -direction,
+            tail_pixel: tip_pixel,
+            tip_pixel: tail_pixel,
+        },
+        surface => surface,
     }
 }
 
@@ -731,19 +736,7 @@ fn pointing_away(element: PartElement, hand: &Point3<f64>) -> PartElement {
         len2 > 0.0 && (hand - tail).dot(&along) / len2 > 2.0 / 3.0
     };
     match element {
-        PartElement::Vector {
-            tail,
-            tip,
-            direction,
-            tail_pixel,
-            tip_pixel,
-        } if near_tip(&tail, &tip) => PartElement::Vector {
-            tail: tip,
-            tip: tail,
-            direction: -direction,
-            tail_pixel: tip_pixel,
-            tip_pixel: tail_pixel,
-        },
+        PartElement::Vector { tail, tip, .. } if near_tip(&tail, &tip) => reversed(element),
         other => other,
     }
 }
