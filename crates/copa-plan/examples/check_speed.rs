@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use copa_plan::{Checker, RobotCollision, load_scene};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 
 fn main() {
     let Some(path) = std::env::args().nth(1) else {
@@ -18,14 +18,7 @@ fn main() {
     println!("self pairs: {}", checker.self_pairs().len());
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(1);
     let qs: Vec<Vec<f64>> = (0..100_000)
-        .map(|_| {
-            chain
-                .lower()
-                .iter()
-                .zip(chain.upper())
-                .map(|(l, u)| l + rng.random::<f64>() * (u - l))
-                .collect()
-        })
+        .map(|_| chain.random_configuration(&mut rng))
         .collect();
     let t0 = Instant::now();
     let valid = qs.iter().filter(|q| checker.is_valid(q)).count();

@@ -17,12 +17,7 @@ fn main() {
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(1);
     let mut pairs = Vec::new();
     while pairs.len() < 20000 {
-        let a: Vec<f64> = chain
-            .lower()
-            .iter()
-            .zip(chain.upper())
-            .map(|(l, u)| l + rng.random::<f64>() * (u - l))
-            .collect();
+        let a: Vec<f64> = chain.random_configuration(&mut rng);
         if !checker.is_valid(&a) {
             continue;
         }

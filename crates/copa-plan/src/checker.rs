@@ -2148,12 +2148,7 @@ mod tests {
         let mut scratch = CheckScratch::default();
         let (mut agree, mut accepted, mut refused, mut total) = (0, 0, 0, 0);
         while total < 400 {
-            let a: Vec<f64> = chain
-                .lower()
-                .iter()
-                .zip(chain.upper())
-                .map(|(l, u)| l + rng.random::<f64>() * (u - l))
-                .collect();
+            let a: Vec<f64> = chain.random_configuration(&mut rng);
             if !c.is_valid(&a) {
                 continue;
             }
@@ -2194,12 +2189,7 @@ mod tests {
         let mut scratch = CheckScratch::default();
         let (mut tightest, mut tight_gain) = (0.0f64, 0.0f64);
         for trial in 0..150 {
-            let a: Vec<f64> = chain
-                .lower()
-                .iter()
-                .zip(chain.upper())
-                .map(|(l, u)| l + rng.random::<f64>() * (u - l))
-                .collect();
+            let a: Vec<f64> = chain.random_configuration(&mut rng);
             // Steps from a milliradian to most of a radian.
             let size = 10f64.powf(-3.0 + 2.8 * rng.random::<f64>());
             let b: Vec<f64> = a

@@ -304,12 +304,7 @@ mod tests {
         let mut out = vec![Pose32::IDENTITY; kin.links()];
         let mut worst = 0.0f32;
         for _ in 0..500 {
-            let q: Vec<f64> = chain
-                .lower()
-                .iter()
-                .zip(chain.upper())
-                .map(|(l, u)| l + rng.random::<f64>() * (u - l))
-                .collect();
+            let q: Vec<f64> = chain.random_configuration(&mut rng);
             kin.poses(&q, &mut out);
             let want = chain.link_poses(&q).expect("poses");
             for (a, m) in out.iter().zip(&want) {

@@ -21,12 +21,7 @@ fn panda() -> RobotCollision {
 /// A configuration drawn uniformly within the joint limits of the checker's robot.
 fn random_config(checker: &Checker, rng: &mut impl Rng) -> Vec<f64> {
     let chain = checker.robot().chain();
-    chain
-        .lower()
-        .iter()
-        .zip(chain.upper())
-        .map(|(l, u)| l + rng.random::<f64>() * (u - l))
-        .collect()
+    chain.random_configuration(rng)
 }
 
 /// A wall in front of the robot between two configurations on either side of it.

@@ -607,6 +607,14 @@ impl Chain {
         &self.continuous
     }
 
+    /// A configuration drawn uniformly within the joint limits from `rng` (a joint without
+    /// finite limits within half a turn of its mid value, 0).
+    pub fn random_configuration<R: rand::Rng + ?Sized>(&self, rng: &mut R) -> Vec<f64> {
+        let mut out = vec![0.0; self.lower.len()];
+        crate::sample::configuration(rng, &self.lower, &self.upper, &self.mid_limits(), &mut out);
+        out
+    }
+
     /// The middle of every joint's range (0 for continuous joints).
     #[must_use]
     pub fn mid_limits(&self) -> Vec<f64> {

@@ -46,12 +46,37 @@ fn arm(robot: &Robot) -> Chain {
 }
 
 fn random_q(chain: &Chain, rng: &mut Pcg64Mcg) -> Vec<f64> {
-    chain
-        .lower()
-        .iter()
-        .zip(chain.upper())
-        .map(|(&lo, &hi)| rng.random_range(lo..=hi))
-        .collect()
+    chain.random_configuration(rng)
+}
+
+#[test]
+fn random_configurations_lie_within_the_limits_and_repeat_with_the_seed() {
+    let chain = arm(&panda());
+    let draw = |seed| {
+        let mut rng = Pcg64Mcg::seed_from_u64(seed);
+        (0..200)
+            .map(|_| chain.random_configuration(&mut rng))
+            .collect::<Vec<_>>()
+    };
+    let qs = draw(3);
+    assert_eq!(qs, draw(3));
+    assert_ne!(qs, draw(4));
+    for q in &qs {
+        assert_eq!(q.len(), 7);
+        for (k, x) in q.iter().enumerate() {
+            assert!(
+                chain.lower()[k] <= *x && *x <= chain.upper()[k],
+                "joint {k}: {x}"
+            );
+        }
+    }
+    // They spread over the range, not around one value: each joint's draws span most of it.
+    for k in 0..7 {
+        let (lo, hi) = (chain.lower()[k], chain.upper()[k]);
+        let min = qs.iter().map(|q| q[k]).fold(f64::INFINITY, f64::min);
+        let max = qs.iter().map(|q| q[k]).fold(f64::NEG_INFINITY, f64::max);
+        assert!(max - min > 0.8 * (hi - lo), "joint {k} spans {min}..{max}");
+    }
 }
 
 fn iso(r: Matrix3<f64>, t: Vector3<f64>) -> IsometryMatrix3<f64> {
