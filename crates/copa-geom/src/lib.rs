@@ -2,8 +2,8 @@
 //!
 //! SO(3)/SE(3) Lie operations, pinhole cameras and back-projection, organised point clouds, fitting
 //! (RANSAC planes, total-least-squares lines, convex hulls, minimum-area rectangles), binary-mask
-//! morphology with the Euclidean distance transform, and CoPa's part modelling (a part becomes a
-//! vector or a surface element).
+//! morphology with the Euclidean distance transform, rigid registration of clouds (ICP), and
+//! CoPa's part modelling (a part becomes a vector or a surface element).
 //!
 //! ## Conventions
 //! - Scalars are `f64`; SI units everywhere: metres, radians, seconds.

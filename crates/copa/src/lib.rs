@@ -12,6 +12,9 @@
 //!   parts, each modelled as a vector or a surface; the annotated image goes to the VLM, which
 //!   writes spatial constraints and subsequent actions; the SE(3) solver finds the motion of the
 //!   grasped object, which the hand follows rigidly (`P1 = T * P0`); the actions give P2..PN.
+//! - [`hold`]: where the grasped object really sits in the hand, measured on a view taken after
+//!   the grasp (the O0 points registered to it), to correct the motion for a grasp that was not
+//!   rigid ([`MotionOutcome::held_moved`]).
 //! - [`execute`]: IK for every pose and RRT-Connect between them (the grasped object attached
 //!   after the grasp) on a collision world made from the view, joined into one trajectory.
 //! - [`run`](mod@run): both modules in sequence, the paper's ablations (without coarse-to-fine grounding,
