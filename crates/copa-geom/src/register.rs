@@ -120,7 +120,68 @@ pub struct Registration {
 /// The fewest pairs a step is taken from.
 const MIN_PAIRS: usize = 6;
 
-/// Registers `source` to `target` from `initial` (`target_from_source`) by point-to-plane ICP.
+/// A target cloud prepared for [`icp_to`]: its points with a normal estimate each and their
+/// kd-tree, built once for as many registrations as there are starting guesses.
+#[derive(Debug)]
+pub struct IcpTarget {
+    points: Vec<Point3<f64>>,
+    normals: Vec<Vector3<f64>>,
+    tree: ImmutableKdTree<f64, 3>,
+}
+
+impl IcpTarget {
+    /// Estimates the normals of `target` (with `settings`' neighbours, within its first gate)
+    /// and indexes the points that have one; non-finite points are left out.
+    ///
+    /// # Errors
+    /// [`GeomError::InvalidParameter`] for bad settings, [`GeomError::TooFewPoints`] with
+    /// fewer than six usable points.
+    pub fn new(target: &[Point3<f64>], settings: &IcpSettings) -> Result<IcpTarget, GeomError> {
+        settings.validate()?;
+        let normals = estimate_normals(
+            target,
+            &NormalSettings {
+                neighbours: settings.normal_neighbours,
+                max_radius: settings.max_distance,
+                viewpoint: None,
+            },
+        )?;
+        let (points, normals): (Vec<Point3<f64>>, Vec<Vector3<f64>>) = target
+            .iter()
+            .zip(&normals)
+            .filter_map(|(p, n)| n.map(|n| (*p, n.normal.into_inner())))
+            .unzip();
+        if points.len() < MIN_PAIRS {
+            return Err(GeomError::TooFewPoints {
+                what: "icp target".into(),
+                needed: MIN_PAIRS,
+                got: points.len(),
+            });
+        }
+        let coords: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let tree = ImmutableKdTree::new_from_slice(&coords);
+        Ok(IcpTarget {
+            points,
+            normals,
+            tree,
+        })
+    }
+
+    /// The points kept (those with a normal estimate).
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Whether no point was kept (never, for a target [`IcpTarget::new`] accepted).
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+}
+
+/// Registers `source` to `target` from `initial` (`target_from_source`) by point-to-plane ICP:
+/// [`IcpTarget::new`] then [`icp_to`].
 ///
 /// Non-finite points of either cloud are ignored, as are target points without a normal
 /// estimate.
@@ -135,32 +196,39 @@ pub fn icp(
     initial: &Isometry3<f64>,
     settings: &IcpSettings,
 ) -> Result<Registration, GeomError> {
+    icp_to(
+        source,
+        &IcpTarget::new(target, settings)?,
+        initial,
+        settings,
+    )
+}
+
+/// Registers `source` to a prepared `target` from `initial` (see [`icp`]); `settings` should be
+/// those the target was prepared with.
+///
+/// # Errors
+/// As [`icp`].
+pub fn icp_to(
+    source: &[Point3<f64>],
+    target: &IcpTarget,
+    initial: &Isometry3<f64>,
+    settings: &IcpSettings,
+) -> Result<Registration, GeomError> {
     settings.validate()?;
     let source: Vec<Point3<f64>> = source.iter().copied().filter(is_finite).collect();
-    let normals = estimate_normals(
-        target,
-        &NormalSettings {
-            neighbours: settings.normal_neighbours,
-            max_radius: settings.max_distance,
-            viewpoint: None,
-        },
-    )?;
-    let (points, normals): (Vec<Point3<f64>>, Vec<Vector3<f64>>) = target
-        .iter()
-        .zip(&normals)
-        .filter_map(|(p, n)| n.map(|n| (*p, n.normal.into_inner())))
-        .unzip();
-    for (what, got) in [("icp source", source.len()), ("icp target", points.len())] {
-        if got < MIN_PAIRS {
-            return Err(GeomError::TooFewPoints {
-                what: what.into(),
-                needed: MIN_PAIRS,
-                got,
-            });
-        }
+    if source.len() < MIN_PAIRS {
+        return Err(GeomError::TooFewPoints {
+            what: "icp source".into(),
+            needed: MIN_PAIRS,
+            got: source.len(),
+        });
     }
-    let coords: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
-    let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&coords);
+    let IcpTarget {
+        points,
+        normals,
+        tree,
+    } = target;
     let one = NonZero::new(1).expect("1 is not zero");
     let centre = source.iter().map(|p| p.coords).sum::<Vector3<f64>>() / source.len() as f64;
     let extent = source
@@ -182,7 +250,7 @@ pub fn icp(
             let f = it as f64 / half as f64;
             settings.max_distance + (settings.min_distance - settings.max_distance) * f
         };
-        let (h, g, sum, n) = normal_equations(&source, &t, &tree, &points, &normals, gate, one);
+        let (h, g, sum, n) = normal_equations(&source, &t, tree, points, normals, gate, one);
         last = (sum, n);
         if n < MIN_PAIRS {
             if it == 0 {
@@ -211,8 +279,7 @@ pub fn icp(
     // Point-to-point refinement: normals estimated across a thin part's edges are tilted, and
     // point-to-plane pairs there pull the fit sideways; closest points do not.
     for _ in 0..settings.point_iterations {
-        let Some(delta) =
-            closest_point_step(&source, &t, &tree, &points, settings.min_distance, one)
+        let Some(delta) = closest_point_step(&source, &t, tree, points, settings.min_distance, one)
         else {
             break;
         };
@@ -227,9 +294,9 @@ pub fn icp(
     let (_, _, sum, n) = normal_equations(
         &source,
         &t,
-        &tree,
-        &points,
-        &normals,
+        tree,
+        points,
+        normals,
         settings.min_distance,
         one,
     );
@@ -393,6 +460,11 @@ mod tests {
         assert!(dt < 5e-4 && da < 5e-3, "off by {dt} m, {da} rad");
         assert!(r.rms < 1e-4, "rms {}", r.rms);
         assert!(r.inlier_fraction > 0.95, "{}", r.inlier_fraction);
+        // A target prepared once gives the same fit.
+        let prepared = IcpTarget::new(&target, &IcpSettings::default()).expect("target");
+        assert_eq!(prepared.len(), target.len());
+        let again = icp_to(&source, &prepared, &guess, &IcpSettings::default()).expect("registers");
+        assert_eq!(again, r);
     }
 
     #[test]

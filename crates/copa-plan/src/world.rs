@@ -1253,6 +1253,19 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
+    /// `n` points drawn in a 4 cm thick slab: x in `x`, y within 10 cm of 0, z within 2 cm.
+    fn random_slab(rng: &mut impl Rng, n: usize, x: std::ops::Range<f64>) -> Vec<Point3<f64>> {
+        (0..n)
+            .map(|_| {
+                Point3::new(
+                    rng.random_range(x.clone()),
+                    rng.random_range(-0.1..0.1),
+                    rng.random_range(-0.02..0.02),
+                )
+            })
+            .collect()
+    }
+
     fn random_box(rng: &mut impl Rng) -> (Isometry3<f64>, Vector3<f64>) {
         let pose = Isometry3::new(
             Vector3::new(
@@ -1341,15 +1354,7 @@ mod tests {
     fn box_queries_against_the_world_are_conservative_and_tight() {
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(8);
         let mut w = World::new();
-        let cloud: Vec<Point3<f64>> = (0..300)
-            .map(|_| {
-                Point3::new(
-                    rng.random_range(-0.1..0.1),
-                    rng.random_range(-0.1..0.1),
-                    rng.random_range(-0.02..0.02),
-                )
-            })
-            .collect();
+        let cloud = random_slab(&mut rng, 300, -0.1..0.1);
         w.add_point_cloud("cloud", &cloud, 0.02).expect("cloud");
         let (pose, half) = random_box(&mut rng);
         w.add_box("box", &pose, half).expect("box");
@@ -1414,15 +1419,7 @@ mod tests {
     fn batched_sphere_tests_agree_with_single_spheres_and_parry() {
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(21);
         let mut w = World::new();
-        let cloud: Vec<Point3<f64>> = (0..40)
-            .map(|_| {
-                Point3::new(
-                    rng.random_range(0.1..0.3),
-                    rng.random_range(-0.1..0.1),
-                    rng.random_range(-0.02..0.02),
-                )
-            })
-            .collect();
+        let cloud = random_slab(&mut rng, 40, 0.1..0.3);
         w.add_point_cloud("cloud", &cloud, 0.02).expect("cloud");
         for k in 0..3 {
             let (mut pose, half) = random_box(&mut rng);

@@ -11,7 +11,7 @@
 //! [`MotionOutcome::held_moved`]: crate::motion::MotionOutcome::held_moved
 
 use copa_geom::cloud::{is_finite, voxel_downsample};
-use copa_geom::register::{IcpSettings, Registration, icp};
+use copa_geom::register::{IcpSettings, IcpTarget, Registration, icp_to};
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::error::{PipelineError, Stage};
@@ -127,15 +127,19 @@ pub fn measure_hold(
         .filter(|(i, p)| is_finite(p) && grasp.object_mask.get(i % w, i / w) && above(p))
         .map(|(_, p)| *p)
         .collect();
-    let source = voxel_downsample(&source, settings.voxel).map_err(|e| fail(e.to_string()))?;
-    if source.len() < settings.min_points {
-        return Err(fail(format!(
-            "held object: {} of its points in view '{}', {} needed",
-            source.len(),
-            grasp_view.name,
-            settings.min_points
-        )));
-    }
+    // Thinned to the voxel, with enough left (`what` and `view` for the error).
+    let thinned = |points: &[Point3<f64>], what: &str, view: &str| {
+        let out = voxel_downsample(points, settings.voxel).map_err(|e| fail(e.to_string()))?;
+        if out.len() < settings.min_points {
+            return Err(fail(format!(
+                "held object: {} {what} in view '{view}', {} needed",
+                out.len(),
+                settings.min_points
+            )));
+        }
+        Ok(out)
+    };
+    let source = thinned(&source, "of its points", &grasp_view.name)?;
     // The rigid grasp's guess: the object moved with the hand.
     let guess = world_from_hand * grasp.grasp.world_from_hand.inverse();
     let (lo, hi) = bounds(source.iter().map(|p| guess * p), settings.margin);
@@ -156,15 +160,9 @@ pub fn measure_hold(
                 .map(|(_, p)| *p),
         );
     }
-    let target = voxel_downsample(&target, settings.voxel).map_err(|e| fail(e.to_string()))?;
-    if target.len() < settings.min_points {
-        return Err(fail(format!(
-            "held object: {} points around it in view '{}', {} needed",
-            target.len(),
-            after.name,
-            settings.min_points
-        )));
-    }
+    let target = thinned(&target, "points around it", &after.name)?;
+    let prepared =
+        IcpTarget::new(&target, &settings.icp).map_err(|e| fail(format!("held object: {e}")))?;
     // An object turns in the hand about the pads' axis (it sags) or about the approach (the
     // fingers square it up), by up to some 20 degrees: a guess that far off pairs only the points
     // near the fingers. The registration starts from the rigid guess and from guesses turned
@@ -174,7 +172,7 @@ pub fn measure_hold(
     for (axis, angle) in starts(settings) {
         let turn = Isometry3::rotation(axis * angle.to_radians());
         let start = world_from_hand * turn * grasp.grasp.world_from_hand.inverse();
-        match icp(&source, &target, &start, &settings.icp) {
+        match icp_to(&source, &prepared, &start, &settings.icp) {
             Ok(r) => {
                 let better = best.as_ref().is_none_or(|b| {
                     r.inliers > b.inliers || (r.inliers == b.inliers && r.rms < b.rms)
