@@ -912,7 +912,7 @@ fn plan_grasp(
 /// the robot's spheres and inside the held object's box at ``start`` (both padded) are left out
 /// of the collision world, as are the pixels of ``arm`` when given.
 #[pyfunction]
-#[pyo3(signature = (camera, grasp, motion, start, others = None, seed = 0, arm = None, *, velocity_scale = 1.0, acceleration_scale = 1.0))]
+#[pyo3(signature = (camera, grasp, motion, start, others = None, seed = 0, arm = None, *, velocity_scale = 1.0, acceleration_scale = 1.0, straight_actions = true))]
 #[allow(clippy::too_many_arguments)]
 fn plan_motion(
     py: Python<'_>,
@@ -925,8 +925,10 @@ fn plan_motion(
     arm: Option<&Bound<'_, PyAny>>,
     velocity_scale: f64,
     acceleration_scale: f64,
+    straight_actions: bool,
 ) -> PyResult<PyExecution> {
-    let settings = scaled_settings(seed, velocity_scale, acceleration_scale)?;
+    let mut settings = scaled_settings(seed, velocity_scale, acceleration_scale)?;
+    settings.straight_actions = straight_actions;
     let robot = panda()?;
     let start = joints_arg("start", start, robot.dof())?;
     let view = view_of(camera, arm)?;

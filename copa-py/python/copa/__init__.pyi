@@ -459,10 +459,12 @@ def plan_motion(
     *,
     velocity_scale: float = 1.0,
     acceleration_scale: float = 1.0,
+    straight_actions: bool = True,
 ) -> Execution:
     """From the current configuration through P1..PN with the object attached; the robot's and
     the held object's own points are left out of the collision world. Timed as in
-    ``plan_grasp``."""
+    ``plan_grasp``. With ``straight_actions`` the follow-up actions (P2 on) move the hand in a
+    straight line, turning evenly, where IK can follow it; otherwise they are planned."""
 
 def run(
     vlm: Vlm,

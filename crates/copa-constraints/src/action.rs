@@ -6,6 +6,17 @@
 //! handle; *left* / *right* are the world +y / -y axes (the robot's left when it faces +x).
 //! "Rotate the end-effector x degrees" turns the hand about its own approach axis (the Panda's
 //! 7th joint), right-handed.
+//!
+//! "Tilt the end-effector x degrees to the left" (an action beyond the paper's Table IV) turns the
+//! hand about a horizontal axis through its TCP so that the held object's side in that direction
+//! goes down and its top leans that way: how a kettle gripped from above is tipped over its spout,
+//! which a turn about a vertical approach axis cannot do. Left and right are the world +y / -y
+//! axes; forward and backward are the approach axis laid flat on the table, or the world +x / -x
+//! axes (away from / toward the robot) when the hand points within 20 degrees of straight up or
+//! down. A parallel gripper holds firmly against a turn about an axis across its closing line
+//! and weakly against one about that line, so when the closing axis, laid flat, is within 60
+//! degrees of the named direction the object tips along the closing axis (the turn is about the
+//! horizontal axis across it, toward the named side); otherwise exactly toward the named side.
 
 use std::fmt;
 
@@ -75,10 +86,60 @@ pub enum Action {
         /// Angle about the hand's approach axis (rad).
         angle: f64,
     },
+    /// "Tilt the end-effector 90 degrees to the left." (radians inside)
+    Tilt {
+        /// Which side goes down: left, right, forward or backward (never up or down).
+        direction: Direction,
+        /// How far (rad).
+        angle: f64,
+    },
     /// "Open the gripper."
     OpenGripper,
     /// "Close the gripper."
     CloseGripper,
+}
+
+impl Direction {
+    /// The horizontal unit direction a tilt toward `self` lowers, for a hand at `world_from_hand`:
+    /// the named direction, or the hand's closing axis laid flat when that is within 60 degrees
+    /// of it (see the module docs); `None` for up and down, which are not tilts.
+    #[must_use]
+    pub fn tilt_toward(self, world_from_hand: &Isometry3<f64>) -> Option<Vector3<f64>> {
+        let named = self.named_tilt(world_from_hand)?;
+        let c = world_from_hand.rotation * Vector3::y();
+        let flat = Vector3::new(c.x, c.y, 0.0);
+        if flat.norm() < 20f64.to_radians().sin() {
+            return Some(named);
+        }
+        let flat = flat.normalize();
+        let along = flat.dot(&named);
+        Some(if along.abs() >= 0.5 {
+            flat * along.signum()
+        } else {
+            named
+        })
+    }
+
+    /// The named horizontal direction of a tilt (before the closing axis is considered).
+    fn named_tilt(self, world_from_hand: &Isometry3<f64>) -> Option<Vector3<f64>> {
+        let flat_approach = || {
+            let a = world_from_hand.rotation * Vector3::z();
+            let flat = Vector3::new(a.x, a.y, 0.0);
+            // Within 20 degrees of vertical the approach has no usable horizontal part.
+            if flat.norm() < 20f64.to_radians().sin() {
+                Vector3::x()
+            } else {
+                flat.normalize()
+            }
+        };
+        match self {
+            Direction::Left => Some(Vector3::y()),
+            Direction::Right => Some(-Vector3::y()),
+            Direction::Forward => Some(flat_approach()),
+            Direction::Backward => Some(-flat_approach()),
+            Direction::Up | Direction::Down => None,
+        }
+    }
 }
 
 impl fmt::Display for Action {
@@ -96,6 +157,12 @@ impl fmt::Display for Action {
                     num(angle.to_degrees())
                 )
             }
+            Action::Tilt { direction, angle } => write!(
+                f,
+                "Tilt the end-effector {} degrees to the {}.",
+                num(angle.to_degrees()),
+                direction.word()
+            ),
             Action::OpenGripper => write!(f, "Open the gripper."),
             Action::CloseGripper => write!(f, "Close the gripper."),
         }
@@ -137,6 +204,16 @@ pub fn apply_action(world_from_hand: &Isometry3<f64>, action: &Action) -> Isomet
         Action::Rotate { angle } => {
             world_from_hand * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), *angle)
         }
+        Action::Tilt { direction, angle } => match direction.tilt_toward(world_from_hand) {
+            Some(toward) => {
+                // About up x toward, the top leans toward `toward` and that side goes down.
+                let axis = nalgebra::Unit::new_normalize(Vector3::z().cross(&toward));
+                let turn = UnitQuaternion::from_axis_angle(&axis, *angle);
+                Isometry3::from_parts(world_from_hand.translation, turn * world_from_hand.rotation)
+            }
+            // The parsers refuse an up or down tilt; a hand-built one leaves the pose as it is.
+            None => *world_from_hand,
+        },
         Action::OpenGripper | Action::CloseGripper => *world_from_hand,
     }
 }

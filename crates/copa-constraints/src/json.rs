@@ -132,6 +132,32 @@ enum JsonDirection {
     Backward,
 }
 
+impl From<JsonDirection> for Direction {
+    fn from(d: JsonDirection) -> Self {
+        match d {
+            JsonDirection::Up => Direction::Up,
+            JsonDirection::Down => Direction::Down,
+            JsonDirection::Left => Direction::Left,
+            JsonDirection::Right => Direction::Right,
+            JsonDirection::Forward => Direction::Forward,
+            JsonDirection::Backward => Direction::Backward,
+        }
+    }
+}
+
+impl From<Direction> for JsonDirection {
+    fn from(d: Direction) -> Self {
+        match d {
+            Direction::Up => JsonDirection::Up,
+            Direction::Down => JsonDirection::Down,
+            Direction::Left => JsonDirection::Left,
+            Direction::Right => JsonDirection::Right,
+            Direction::Forward => JsonDirection::Forward,
+            Direction::Backward => JsonDirection::Backward,
+        }
+    }
+}
+
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 enum JsonAction {
@@ -140,6 +166,10 @@ enum JsonAction {
         distance_cm: f64,
     },
     Rotate {
+        angle_degrees: f64,
+    },
+    Tilt {
+        direction: JsonDirection,
         angle_degrees: f64,
     },
     OpenGripper,
@@ -422,15 +452,29 @@ pub fn parse_json(text: &str) -> Result<ConstraintSet, Error> {
                     return Err(bad("distance_cm", distance_cm));
                 }
                 Action::Move {
-                    direction: match direction {
-                        JsonDirection::Up => Direction::Up,
-                        JsonDirection::Down => Direction::Down,
-                        JsonDirection::Left => Direction::Left,
-                        JsonDirection::Right => Direction::Right,
-                        JsonDirection::Forward => Direction::Forward,
-                        JsonDirection::Backward => Direction::Backward,
-                    },
+                    direction: direction.into(),
                     distance: distance_cm / 100.0,
+                }
+            }
+            JsonAction::Tilt {
+                direction,
+                angle_degrees,
+            } => {
+                if !angle_degrees.is_finite() {
+                    return Err(bad("angle_degrees", angle_degrees));
+                }
+                let direction = Direction::from(direction);
+                if matches!(direction, Direction::Up | Direction::Down) {
+                    return Err(Error::BadValue {
+                        context: format!("subsequent_actions[{i}]"),
+                        field: "direction".into(),
+                        value: direction.word().into(),
+                        reason: "a tilt goes left, right, forward or backward".into(),
+                    });
+                }
+                Action::Tilt {
+                    direction,
+                    angle: angle_degrees.to_radians(),
                 }
             }
             JsonAction::Rotate { angle_degrees } => {
@@ -571,17 +615,14 @@ pub fn to_json(set: &ConstraintSet) -> serde_json::Value {
                 direction,
                 distance,
             } => JsonAction::Move {
-                direction: match direction {
-                    Direction::Up => JsonDirection::Up,
-                    Direction::Down => JsonDirection::Down,
-                    Direction::Left => JsonDirection::Left,
-                    Direction::Right => JsonDirection::Right,
-                    Direction::Forward => JsonDirection::Forward,
-                    Direction::Backward => JsonDirection::Backward,
-                },
+                direction: (*direction).into(),
                 distance_cm: cm(*distance),
             },
             Action::Rotate { angle } => JsonAction::Rotate {
+                angle_degrees: deg(*angle),
+            },
+            Action::Tilt { direction, angle } => JsonAction::Tilt {
+                direction: (*direction).into(),
                 angle_degrees: deg(*angle),
             },
             Action::OpenGripper => JsonAction::OpenGripper,

@@ -621,6 +621,11 @@ const ACTIONS: &[(&str, u8)] = &[
     ("the? end-effector rotates {n} degrees", 3),
     ("rotate the gripper {n} degrees", 3),
     ("rotate {n} degrees", 3),
+    ("tilt the? end-effector {n} degrees to? the? {dir}", 6),
+    ("tilt the? gripper {n} degrees to? the? {dir}", 6),
+    ("tilt {n} degrees to? the? {dir}", 6),
+    ("tilt the? end-effector to? the? {dir} {n} degrees", 6),
+    ("tilt to? the? {dir} {n} degrees", 6),
     ("open the? gripper", 4),
     ("close the? gripper", 5),
 ];
@@ -679,6 +684,21 @@ pub(crate) fn parse_action(sentence: &str, line: usize) -> Result<Action, Error>
             3 => Action::Rotate {
                 angle: n.to_radians(),
             },
+            6 => {
+                let direction = dir_of(d.unwrap_or(0));
+                if matches!(direction, Direction::Up | Direction::Down) {
+                    return Err(Error::UnknownSentence {
+                        line,
+                        sentence: sentence.to_string(),
+                        reason: "a tilt goes left, right, forward or backward, not up or down"
+                            .into(),
+                    });
+                }
+                Action::Tilt {
+                    direction,
+                    angle: n.to_radians(),
+                }
+            }
             4 => Action::OpenGripper,
             _ => Action::CloseGripper,
         });

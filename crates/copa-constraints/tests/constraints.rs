@@ -64,8 +64,9 @@ const EVERY_FORM: &str = "<Start Constraint>
 5. Move forward 3 cm.
 6. Move backward 10 cm.
 7. Rotate the end-effector 180 degrees.
-8. Open the gripper.
-9. Close the gripper.
+8. Tilt the end-effector 100 degrees to the left.
+9. Open the gripper.
+10. Close the gripper.
 <End Subsequent Actions>
 ";
 
@@ -73,7 +74,7 @@ const EVERY_FORM: &str = "<Start Constraint>
 fn every_form_parses_and_prints_back_to_its_canonical_sentence() {
     let set = parse_text(EVERY_FORM).expect("parses");
     assert_eq!(set.constraints.len(), 19);
-    assert_eq!(set.actions.len(), 9);
+    assert_eq!(set.actions.len(), 10);
     for (c, line) in set.constraints.iter().zip(EVERY_FORM.lines().skip(1)) {
         let written = line.split_once(". ").expect("numbered").1;
         assert_eq!(c.sentence(), written, "canonical sentence");
@@ -103,6 +104,13 @@ fn every_form_parses_and_prints_back_to_its_canonical_sentence() {
             angle: std::f64::consts::PI
         }
     );
+    match &set.actions[7] {
+        Action::Tilt { direction, angle } => {
+            assert_eq!(*direction, Direction::Left);
+            assert!((angle - 100f64.to_radians()).abs() < 1e-15);
+        }
+        a => panic!("wrong action {a:?}"),
+    }
 }
 
 #[test]
@@ -585,6 +593,111 @@ fn actions_make_the_pose_sequence() {
         Direction::Backward.vector(&start),
         -(start.rotation * Vector3::z())
     );
+}
+
+#[test]
+fn tilts_lower_the_named_side_about_the_tcp() {
+    // A hand pointing straight down, its closing axis along world y.
+    let down = Isometry3::from_parts(
+        Translation3::new(0.45, -0.1, 0.2),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+    );
+    let tilt = |text: &str, from: &Isometry3<f64>| {
+        let set = parse_text(&format!(
+            "<Start Constraint>\nKeep the current orientation.\n<End Constraint>\n\
+             <Start Subsequent Actions>\n{text}\n<End Subsequent Actions>"
+        ))
+        .unwrap_or_else(|e| panic!("{text}: {e}"));
+        assert_eq!(set.actions.len(), 1, "{text}");
+        pose_sequence(from, &set.actions)[1].world_from_hand
+    };
+    let approach = |p: &Isometry3<f64>| p.rotation * Vector3::z();
+    // A point of the held object on the hand's left (+y) side, 5 cm from the TCP.
+    let left_side = |p: &Isometry3<f64>, q: &Isometry3<f64>| {
+        let local = p.inverse_transform_point(&(p.translation.vector + Vector3::y() * 0.05).into());
+        q.transform_point(&local)
+    };
+    for text in [
+        "Tilt the end-effector 90 degrees to the left.",
+        "tilt left 90 degrees",
+        "Tilt 90 degrees to the left",
+        "tilt the gripper 90 degrees left",
+    ] {
+        let p = tilt(text, &down);
+        assert!(
+            (p.translation.vector - down.translation.vector).norm() < 1e-12,
+            "{text}: the TCP stays"
+        );
+        assert!(
+            (approach(&p) - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-12,
+            "{text}: {}",
+            approach(&p)
+        );
+        let s = left_side(&down, &p);
+        assert!(
+            (s.coords - Vector3::new(0.45, -0.1, 0.15)).norm() < 1e-12,
+            "{text}: the left side is below the TCP"
+        );
+    }
+    // Right is the mirror image.
+    let p = tilt("Tilt the end-effector 90 degrees to the right.", &down);
+    assert!((approach(&p) - Vector3::new(0.0, 1.0, 0.0)).norm() < 1e-12);
+    // Forward for a hand pointing down is away from the robot (+x): that side goes down.
+    let p = tilt("tilt forward 30 degrees", &down);
+    let a = approach(&p);
+    assert!(
+        (a - Vector3::new(-30f64.to_radians().sin(), 0.0, -30f64.to_radians().cos())).norm()
+            < 1e-12,
+        "{a}"
+    );
+    // For a hand pointing along +y and tipped down 45 degrees, forward is +y laid flat.
+    let slanted = Isometry3::from_parts(
+        Translation3::new(0.4, 0.0, 0.2),
+        UnitQuaternion::face_towards(&Vector3::new(0.0, 1.0, -1.0), &Vector3::z()),
+    );
+    let p = tilt("tilt forward 10 degrees", &slanted);
+    let before = approach(&slanted);
+    let after = approach(&p);
+    assert!(
+        after.z < before.z - 0.05,
+        "the approach dips further: {before} -> {after}"
+    );
+    assert!(after.x.abs() < 1e-12, "the turn is about world x: {after}");
+    // A hand closing 35 degrees off the forward direction tips the object along its closing
+    // axis (a turn about the axis across the fingers, which they hold firmly).
+    let askew = Isometry3::from_parts(
+        Translation3::new(0.45, 0.0, 0.2),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 55f64.to_radians())
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+    );
+    let closing = askew.rotation * Vector3::y();
+    assert!(
+        (closing.x - 35f64.to_radians().cos()).abs() < 1e-12,
+        "{closing}"
+    );
+    let p = tilt("tilt forward 90 degrees", &askew);
+    let toward = closing * closing.x.signum();
+    assert!(
+        (approach(&p) + toward).norm() < 1e-12,
+        "the fingers end pointing back along the closing axis: {}",
+        approach(&p)
+    );
+    assert!(
+        (p.rotation * Vector3::y()).z.abs() > 1.0 - 1e-12,
+        "the closing axis is turned upright, not twisted"
+    );
+    // Closing across the named direction, the tilt is exactly toward it (the hand pointing down
+    // with its fingers closing along y, tilted left, was checked above).
+    // Up and down are not tilts; the JSON form says which field is wrong.
+    let err = parse_text(
+        "<Start Constraint>\nKeep the current orientation.\n<End Constraint>\n\
+         <Start Subsequent Actions>\nTilt up 30 degrees.\n<End Subsequent Actions>",
+    )
+    .expect_err("an up tilt");
+    assert!(err.to_string().contains("not up or down"), "{err}");
+    let json = r#"{"constraints": [{"type": "keep_orientation", "weight": 1}], "subsequent_actions": [{"type": "tilt", "direction": "down", "angle_degrees": 30}]}"#;
+    let err = parse_json(json).expect_err("a down tilt");
+    assert!(err.to_string().contains("direction"), "{err}");
 }
 
 #[test]

@@ -412,12 +412,14 @@ impl AntipodalSettings {
 /// when it is tilted by less than `max_tilt`; closing axes along the minor principal axis of the
 /// target's points around the seed (projected across the approach), rotated by `closing_angles`.
 /// The two contacts are the outermost target points across the closing axis in the finger slab;
-/// the score is `0.4 * antipodality + 0.3 * fill + 0.3 * approach`, times the squared cosine of the
-/// closing axis's rotation from the minor axis (a part gripped askew turns in the hand as the fingers
-/// square it up), where antipodality is how well the
-/// contacts' normals oppose each other along the closing axis (projected across the approach, 1 when
-/// both point straight outward), fill is the points between the fingers (saturating at four times
-/// `min_points_between`) and approach is the cosine between the approach and straight down.
+/// the score is
+/// `(0.4 * antipodality + 0.3 * fill + 0.3 * approach) * coverage`, times the squared cosine of the
+/// closing axis's rotation from the minor axis (a part gripped askew turns in the hand as the
+/// fingers square it up), where antipodality is how well the contacts' normals oppose each other
+/// along the closing axis (projected across the approach, 1 when both point straight outward), fill
+/// is the points between the fingers (saturating at four times `min_points_between`), approach is
+/// the cosine between the approach and straight down, and coverage is the fraction of the fingers'
+/// width with the target between them (fingers hanging off a part's end hold it by a corner).
 #[derive(Debug, Clone, Default)]
 pub struct AntipodalSampler {
     /// The settings.
@@ -687,7 +689,8 @@ impl AntipodalSampler {
             let antipodality = self.antipodality(input, local, &pose, width);
             let fill = (on_target as f64 / (4.0 * s.min_points_between.max(1) as f64)).min(1.0);
             let approach = (-(rot * Vector3::z())).dot(up).max(0.0);
-            let score = 0.4 * antipodality + 0.3 * fill + 0.3 * approach;
+            let coverage = self.coverage(local, &pose, width);
+            let score = (0.4 * antipodality + 0.3 * fill + 0.3 * approach) * coverage;
             return Some(Grasp {
                 world_from_hand: pose,
                 width,
@@ -696,6 +699,26 @@ impl AntipodalSampler {
             });
         }
         None
+    }
+
+    /// The fraction of the fingers' width (hand x) over which the target lies between them: a
+    /// grasp whose fingers hang off a part's end holds it by a corner, with half its pads.
+    fn coverage(&self, local: &Local, pose: &Isometry3<f64>, width: f64) -> f64 {
+        let closing = self.settings.hand.closing_box(width);
+        let fw = self.settings.hand.finger_width / 2.0;
+        let inv = pose.inverse();
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for (_, q) in &local.pts {
+            let d = (inv * Point3::from(*q)).coords;
+            if closing.contains(&d) {
+                lo = lo.min(d.x);
+                hi = hi.max(d.x);
+            }
+        }
+        if hi < lo {
+            return 0.0;
+        }
+        ((hi.min(fw) - lo.max(-fw)) / (2.0 * fw)).clamp(0.0, 1.0)
     }
 
     /// How well the outermost contacts' normals point outward along the closing axis (0..1).

@@ -337,6 +337,44 @@ fn the_best_grasps_on_a_stick_close_square_across_it() {
 }
 
 #[test]
+fn the_best_grasps_on_a_short_tab_hold_it_with_the_whole_pads() {
+    // A tab 3.2 cm long, a little longer than a finger is wide (2 cm): fingers that hang off
+    // its end hold it by a corner with part of their pads. The best grasps sit on it, their
+    // pads at least 80% on it (at most 1 cm off its middle); without the coverage term the
+    // third best hangs 1.2 to 1.6 cm off.
+    for yaw in [0.0f64, 0.7] {
+        let scene = Scene {
+            objects: vec![
+                table(),
+                cuboid(
+                    2,
+                    [0.0, 0.0, 0.03],
+                    [0.016, 0.008, 0.03],
+                    yaw,
+                    [200, 160, 40],
+                ),
+            ],
+        };
+        let f = fixture(&scene);
+        let target = f.r.mask(2);
+        let grasps = AntipodalSampler::default()
+            .propose(&f.grasp_input(&target))
+            .expect("grasps");
+        assert!(!grasps.is_empty(), "yaw {yaw}: no grasp");
+        let along = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+        for g in grasps.iter().take(3) {
+            let off = g.centre().coords.dot(&along).abs();
+            assert!(
+                off <= 0.010,
+                "yaw {yaw}: a grasp {:.1} mm from the tab's middle (score {:.3})",
+                off * 1e3,
+                g.score
+            );
+        }
+    }
+}
+
+#[test]
 fn an_object_wider_than_the_hand_gets_no_grasp() {
     let scene = Scene {
         objects: vec![

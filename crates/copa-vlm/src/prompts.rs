@@ -59,7 +59,7 @@ impl PromptKind {
             PromptKind::GraspPart => include_str!("../prompts/grasp_part.v1.txt"),
             PromptKind::TaskObjects => include_str!("../prompts/task_objects.v1.txt"),
             PromptKind::TaskParts => include_str!("../prompts/task_parts.v1.txt"),
-            PromptKind::Constraints => include_str!("../prompts/constraints.v1.txt"),
+            PromptKind::Constraints => include_str!("../prompts/constraints.v2.txt"),
             PromptKind::DirectPose => include_str!("../prompts/direct_pose.v1.txt"),
             PromptKind::Decompose => include_str!("../prompts/decompose.v1.txt"),
         }
@@ -379,7 +379,13 @@ mod tests {
         for kind in PromptKind::ALL {
             let t = PromptTemplate::builtin(kind).expect("builtin template");
             assert_eq!(t.name, kind.name());
-            assert_eq!(t.version, 1);
+            // The constraint prompt's second version added the tilt action.
+            let version = if kind == PromptKind::Constraints {
+                2
+            } else {
+                1
+            };
+            assert_eq!(t.version, version);
             assert!(t.variables().contains(&"instruction".to_owned()));
             assert!(!t.system.is_empty() && !t.user.is_empty());
         }

@@ -389,6 +389,7 @@ fn reach_grasp(
         link_from_tcp,
         start.to_vec(),
         configurations,
+        &[],
         &[before, before, after],
         &[false, false, true],
         Vec::new(),
@@ -474,7 +475,8 @@ pub fn plan_motion(
     let checker_for = |j: usize| if j == 0 { &after } else { &contact };
 
     let t_ik = Instant::now();
-    let (turn, steps, configurations) = reach_steps(&mut ik, settings, motion, start, checker_for)?;
+    let (turn, steps, configurations, vias) =
+        reach_steps(&mut ik, settings, motion, start, checker_for)?;
     let ik_seconds = t_ik.elapsed().as_secs_f64();
     let checkers: Vec<&Checker> = (0..configurations.len()).map(checker_for).collect();
     let holding = vec![true; configurations.len()];
@@ -483,6 +485,7 @@ pub fn plan_motion(
         &link_from_tcp,
         start.to_vec(),
         configurations,
+        &vias,
         &checkers,
         &holding,
         steps,

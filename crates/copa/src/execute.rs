@@ -50,6 +50,9 @@ pub struct ExecutionSettings {
     pub tcp_link: String,
     /// The configuration the arm starts from when the capture has no joint state.
     pub start: Vec<f64>,
+    /// The follow-up actions (P2 on) move the hand in a straight line, turning evenly, where IK
+    /// can follow the line; otherwise their segments are planned like the others.
+    pub straight_actions: bool,
 }
 
 impl Default for ExecutionSettings {
@@ -64,6 +67,7 @@ impl Default for ExecutionSettings {
             voxel_size: 0.01,
             table_margin: 0.01,
             object_dilation: 5,
+            straight_actions: true,
             tcp_link: "panda_hand_tcp".into(),
             // The SRDF's "ready" state.
             start: vec![0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785],
@@ -506,10 +510,13 @@ fn plan_execution_once(
         seed.clone_from(&q);
         configurations.push((name.clone(), q, *gripper));
     }
-    let (turn, steps, found) = reach_steps(&mut ik, settings, &run.motion, &seed, |j| {
-        checker_for(p1_index + j)
-    })?;
+    let (turn, steps, found, found_vias) =
+        reach_steps(&mut ik, settings, &run.motion, &seed, |j| {
+            checker_for(p1_index + j)
+        })?;
+    let mut vias: Vias = vec![Vec::new(); configurations.len()];
     configurations.extend(found);
+    vias.extend(found_vias);
     let ik_seconds = t_ik.elapsed().as_secs_f64();
 
     // The motion into the grasp still has the object in the world; the lift carries it.
@@ -520,6 +527,7 @@ fn plan_execution_once(
         &link_from_tcp,
         start,
         configurations,
+        &vias,
         &checkers,
         &holding,
         steps,
@@ -538,6 +546,7 @@ pub(crate) fn finish(
     link_from_tcp: &Isometry3<f64>,
     start: Vec<f64>,
     configurations: Vec<(String, Vec<f64>, Gripper)>,
+    vias: &[Vec<Vec<f64>>],
     checkers: &[&Checker],
     holding: &[bool],
     steps: Vec<PoseStep>,
@@ -549,6 +558,23 @@ pub(crate) fn finish(
     let mut motions = Vec::with_capacity(configurations.len());
     let mut from = start.clone();
     for (k, (name, q, _)) in configurations.iter().enumerate() {
+        // A straight-line action passes through its waypoints, unless a motion between two of
+        // them is not free: then it is planned like any other segment.
+        if let Some(via) = vias.get(k).filter(|v| !v.is_empty()) {
+            let path: Vec<Vec<f64>> = std::iter::once(from.clone())
+                .chain(via.iter().cloned())
+                .chain(std::iter::once(q.clone()))
+                .collect();
+            if let Some(plan) = follow_line(checkers[k], path, &settings.planner)? {
+                from.clone_from(q);
+                motions.push(Motion {
+                    to: name.clone(),
+                    holding: holding[k],
+                    plan,
+                });
+                continue;
+            }
+        }
         let mut planner = settings.planner.clone();
         planner.seed = settings.planner.seed.wrapping_add(k as u64);
         let plan = copa_plan::plan(checkers[k], &from, std::slice::from_ref(q), &planner).map_err(
@@ -617,9 +643,218 @@ pub(crate) fn allow_contact(checker: &mut Checker) {
 /// `seed`), collision-free for `checker_for(step index)`.
 type Reached = Vec<(String, Vec<f64>, Gripper)>;
 
+/// Per configuration, the waypoints a straight-line follow-up action passes through before it
+/// (empty: the segment is planned).
+type Vias = Vec<Vec<Vec<f64>>>;
+
+/// A follow-up action's hand moves in a straight line, turning evenly: the line is solved by IK
+/// in steps of at most this far (m) ...
+const LINE_STEP: f64 = 0.01;
+/// ... and this much turn (rad).
+const LINE_TURN: f64 = 5.0 * std::f64::consts::PI / 180.0;
+/// A step of the line that moves any joint further than this (rad) is a jump to another IK
+/// branch, not a straight motion: the action is planned instead.
+const LINE_JUMP: f64 = 0.5;
+
+/// The configurations that take the hand from `from` (at `q_from`) to `to` in a straight line
+/// turning evenly, each the IK solution from the one before, free for `checker` and no joint
+/// moving more than [`LINE_JUMP`] between them; the last is at `to`. `None` when a step is out
+/// of reach, in collision or a jump.
+fn line_waypoints(
+    ik: &mut IkSolver,
+    checker: &Checker,
+    from: &Isometry3<f64>,
+    to: &Isometry3<f64>,
+    q_from: &[f64],
+) -> Option<Vec<Vec<f64>>> {
+    let shift = (to.translation.vector - from.translation.vector).norm();
+    let turn = from.rotation.angle_to(&to.rotation);
+    let n = ((shift / LINE_STEP).max(turn / LINE_TURN).ceil() as usize).max(1);
+    let mut q = q_from.to_vec();
+    let mut out = Vec::with_capacity(n);
+    for i in 1..=n {
+        let t = i as f64 / n as f64;
+        let pose = from.lerp_slerp(to, t);
+        let target = nalgebra::IsometryMatrix3::from_parts(
+            pose.translation,
+            pose.rotation.to_rotation_matrix(),
+        );
+        let report = ik.solve(&target, &q).ok()?;
+        let jump = report
+            .q
+            .iter()
+            .zip(&q)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        if !report.converged() || jump > LINE_JUMP || !checker.is_valid(&report.q) {
+            return None;
+        }
+        q.clone_from(&report.q);
+        out.push(q.clone());
+    }
+    Some(out)
+}
+
+/// Times a straight-line action's waypoints as one motion: a single trapezoidal speed profile
+/// along the path's joint-space length, at the speed and acceleration the tightest joint of any
+/// of its steps allows, so the hand does not stop at every waypoint (a planned path's segments
+/// each start and end at rest). The waypoints are close and the line smooth, so the direction
+/// changes between steps are small. Sampled at `rate_hz`, with the last waypoint exactly.
+fn time_line(
+    path: &[Vec<f64>],
+    joint_names: &[String],
+    velocity_limits: &[f64],
+    acceleration_limits: &[f64],
+    rate_hz: f64,
+) -> Trajectory {
+    let mut trajectory = Trajectory {
+        joint_names: joint_names.to_vec(),
+        times: Vec::new(),
+        positions: Vec::new(),
+        velocities: Vec::new(),
+        accelerations: Vec::new(),
+    };
+    let Some(first) = path.first() else {
+        return trajectory;
+    };
+    let dof = first.len();
+    // Arc length at each waypoint, and the unit direction of each step.
+    let mut at = vec![0.0];
+    let mut dirs: Vec<Vec<f64>> = Vec::new();
+    let (mut v, mut a) = (f64::INFINITY, f64::INFINITY);
+    for w in path.windows(2) {
+        let len = copa_plan::distance(&w[0], &w[1]);
+        let dir: Vec<f64> = if len > 1e-12 {
+            w[0].iter().zip(&w[1]).map(|(p, q)| (q - p) / len).collect()
+        } else {
+            vec![0.0; dof]
+        };
+        for j in 0..dof {
+            let u = dir[j].abs();
+            if u > 1e-12 {
+                v = v.min(velocity_limits[j] / u);
+                a = a.min(acceleration_limits[j] / u);
+            }
+        }
+        at.push(at.last().copied().unwrap_or(0.0) + len);
+        dirs.push(dir);
+    }
+    let total = at.last().copied().unwrap_or(0.0);
+    let push = |t: &mut Trajectory, time: f64, q: Vec<f64>, qd: Vec<f64>, qdd: Vec<f64>| {
+        t.times.push(time);
+        t.positions.push(q);
+        t.velocities.push(qd);
+        t.accelerations.push(qdd);
+    };
+    if !(total > 1e-12 && v.is_finite() && a.is_finite() && rate_hz > 0.0) {
+        push(
+            &mut trajectory,
+            0.0,
+            first.clone(),
+            vec![0.0; dof],
+            vec![0.0; dof],
+        );
+        return trajectory;
+    }
+    // Trapezoid (or triangle) on the whole length.
+    let (t_acc, t_total, v) = if total >= v * v / a {
+        (v / a, 2.0 * v / a + (total - v * v / a) / v, v)
+    } else {
+        let peak = (total * a).sqrt();
+        (peak / a, 2.0 * peak / a, peak)
+    };
+    let profile = |t: f64| -> (f64, f64, f64) {
+        if t < t_acc {
+            (0.5 * a * t * t, a * t, a)
+        } else if t <= t_total - t_acc {
+            (0.5 * a * t_acc * t_acc + v * (t - t_acc), v, 0.0)
+        } else {
+            let r = (t_total - t).max(0.0);
+            (total - 0.5 * a * r * r, a * r, -a)
+        }
+    };
+    let steps = (t_total * rate_hz).ceil().max(1.0) as usize;
+    let mut k = 0;
+    for i in 0..=steps {
+        let t = (i as f64 / rate_hz).min(t_total);
+        let (s, sd, sdd) = profile(t);
+        while k + 1 < dirs.len() && at[k + 1] < s {
+            k += 1;
+        }
+        let f = s - at[k];
+        let q: Vec<f64> = path[k]
+            .iter()
+            .zip(&dirs[k])
+            .map(|(p, d)| p + d * f)
+            .collect();
+        let q = if i == steps {
+            path[path.len() - 1].clone()
+        } else {
+            q
+        };
+        push(
+            &mut trajectory,
+            t,
+            q,
+            dirs[k].iter().map(|d| d * sd).collect(),
+            dirs[k].iter().map(|d| d * sdd).collect(),
+        );
+        if t >= t_total {
+            break;
+        }
+    }
+    trajectory
+}
+
+/// The segment through `path` (from its first waypoint, through every one, to its last), timed
+/// as one motion within the limits of `settings` ([`time_line`]) and validated like a planned
+/// one; `None` when a motion between two waypoints is not free.
+fn follow_line(
+    checker: &Checker,
+    path: Vec<Vec<f64>>,
+    settings: &PlannerSettings,
+) -> Result<Option<SegmentPlan>, PipelineError> {
+    let started = Instant::now();
+    if !path.windows(2).all(|w| checker.motion_valid(&w[0], &w[1])) {
+        return Ok(None);
+    }
+    let robot = checker.robot();
+    let scaled = |limits: &[f64], k: f64| limits.iter().map(|v| v * k).collect::<Vec<_>>();
+    let trajectory = time_line(
+        &path,
+        robot.chain().joint_names(),
+        &scaled(robot.velocity_limits(), settings.velocity_scale),
+        &scaled(robot.acceleration_limits(), settings.acceleration_scale),
+        settings.rate_hz,
+    );
+    if copa_plan::validate_trajectory(checker, &trajectory, copa_plan::VALIDATION_RESOLUTION)
+        .is_err()
+    {
+        return Ok(None);
+    }
+    Ok(Some(SegmentPlan {
+        report: copa_plan::PlanReport {
+            status: PlanStatus::Solved,
+            path: path.clone(),
+            iterations: 0,
+            nodes: path.len(),
+            elapsed: started.elapsed(),
+            goal_index: Some(0),
+            search: 0,
+        },
+        simplify: None,
+        path,
+        trajectory: Some(trajectory),
+    }))
+}
+
 /// P1..PN of `motion` as solved, or else the first of its alternatives (the same constraints
 /// met turned about the vertical) whose every pose is reachable from `seed`: which alternative
-/// (`None`: as solved), its steps and a configuration per step. An empty motion reaches nothing.
+/// (`None`: as solved), its steps, a configuration per step and the waypoints before each. The
+/// follow-up actions (P2 on) move the hand in a straight line from the pose before, turning
+/// evenly, where IK can follow that line without a jump and free of collisions; elsewhere their
+/// configuration is the nearest free IK solution and the segment is planned. An empty motion
+/// reaches nothing.
 ///
 /// # Errors
 /// The first sequence's IK error when no sequence is reachable.
@@ -629,7 +864,7 @@ pub(crate) fn reach_steps<'c>(
     motion: &crate::MotionOutcome,
     seed: &[f64],
     checker_for: impl Fn(usize) -> &'c Checker,
-) -> Result<(Option<usize>, Vec<PoseStep>, Reached), PipelineError> {
+) -> Result<(Option<usize>, Vec<PoseStep>, Reached, Vias), PipelineError> {
     let mut first_error = None;
     // What stopped each alternative: (pose, out of reach rather than in collision).
     let mut stopped: std::collections::BTreeMap<(String, bool), usize> = Default::default();
@@ -640,8 +875,25 @@ pub(crate) fn reach_steps<'c>(
     {
         let mut s = seed.to_vec();
         let mut found = Vec::with_capacity(steps.len());
+        let mut vias: Vias = Vec::with_capacity(steps.len());
         for (j, step) in steps.iter().enumerate() {
             let name = format!("P{}", j + 1);
+            if j > 0
+                && settings.straight_actions
+                && let Some(mut line) = line_waypoints(
+                    ik,
+                    checker_for(j),
+                    &steps[j - 1].world_from_hand,
+                    &step.world_from_hand,
+                    &s,
+                )
+                && let Some(q) = line.pop()
+            {
+                s.clone_from(&q);
+                found.push((name, q, step.gripper));
+                vias.push(line);
+                continue;
+            }
             match solve_pose(
                 ik,
                 settings,
@@ -653,6 +905,7 @@ pub(crate) fn reach_steps<'c>(
                 Ok(q) => {
                     s.clone_from(&q);
                     found.push((name, q, step.gripper));
+                    vias.push(Vec::new());
                 }
                 Err(e) => {
                     if i > 0 {
@@ -672,7 +925,7 @@ pub(crate) fn reach_steps<'c>(
             }
         }
         if found.len() == steps.len() {
-            return Ok((i.checked_sub(1), steps.clone(), found));
+            return Ok((i.checked_sub(1), steps.clone(), found, vias));
         }
     }
     match first_error {
@@ -697,7 +950,7 @@ pub(crate) fn reach_steps<'c>(
             })
         }
         Some(e) => Err(e),
-        None => Ok((None, Vec::new(), Vec::new())),
+        None => Ok((None, Vec::new(), Vec::new(), Vec::new())),
     }
 }
 
@@ -813,6 +1066,63 @@ pub(crate) fn join(motions: &[Motion], joint_names: &[String]) -> Trajectory {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_line_is_timed_as_one_motion_within_the_limits() {
+        // A bent line of three steps in two joints, then a repeated waypoint.
+        let path = vec![
+            vec![0.0, 0.0],
+            vec![0.1, 0.02],
+            vec![0.2, 0.05],
+            vec![0.3, 0.09],
+            vec![0.3, 0.09],
+        ];
+        let names = vec!["a".to_owned(), "b".to_owned()];
+        let (vel, acc) = ([1.0, 0.5], [4.0, 2.0]);
+        let t = time_line(&path, &names, &vel, &acc, 200.0);
+        assert_eq!(t.positions.first(), path.first());
+        assert_eq!(t.positions.last(), path.last());
+        assert!(t.times.windows(2).all(|w| w[1] > w[0]), "times increase");
+        for (q, (v, a)) in t
+            .positions
+            .iter()
+            .zip(t.velocities.iter().zip(&t.accelerations))
+        {
+            for j in 0..2 {
+                assert!(
+                    v[j].abs() <= vel[j] * (1.0 + 1e-9),
+                    "{v:?} over the speed limit"
+                );
+                assert!(
+                    a[j].abs() <= acc[j] * (1.0 + 1e-9),
+                    "{a:?} over the acceleration limit"
+                );
+            }
+            // Every sample lies on the polyline.
+            let on = path.windows(2).any(|w| {
+                let d = copa_plan::distance(&w[0], &w[1]);
+                d < 1e-12
+                    || (copa_plan::distance(&w[0], q) + copa_plan::distance(q, &w[1]) - d).abs()
+                        < 1e-9
+            });
+            assert!(on, "{q:?} is off the line");
+        }
+        // It slows down only at the ends: the middle waypoint is passed at speed.
+        let k = t
+            .positions
+            .iter()
+            .enumerate()
+            .min_by(|(_, p), (_, q)| {
+                copa_plan::distance(p, &path[2]).total_cmp(&copa_plan::distance(q, &path[2]))
+            })
+            .map(|(k, _)| k)
+            .expect("samples");
+        let speed = t.velocities[k].iter().map(|x| x * x).sum::<f64>().sqrt();
+        assert!(speed > 0.1, "it stops at a waypoint ({speed} rad/s)");
+        // A path of one point is a single sample.
+        let still = time_line(&path[..1], &names, &vel, &acc, 200.0);
+        assert_eq!(still.positions, vec![path[0].clone()]);
+    }
 
     /// The points of a 20 x 3 x 3 cm bar lying on the table (z = 0), every 5 mm.
     fn bar() -> Vec<Point3<f64>> {

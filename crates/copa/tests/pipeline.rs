@@ -286,6 +286,59 @@ fn the_arm_reaches_every_pose_on_a_checked_trajectory() {
     for q in &traj.positions {
         assert!(chain.within_limits(q), "{q:?} outside the limits");
     }
+
+    // The follow-up action (P1 -> P2, "move down") is a straight line of the hand through IK
+    // waypoints, timed as one motion, not a planned joint-space segment.
+    let line = &exec.motions[4].plan;
+    assert_eq!(line.report.iterations, 0, "no search for a straight action");
+    assert!(line.path.len() > 3, "{} waypoints", line.path.len());
+    let (a, b) = (
+        tcp.fk_isometry(&exec.configurations[3].1)
+            .expect("fk")
+            .translation
+            .vector,
+        tcp.fk_isometry(&exec.configurations[4].1)
+            .expect("fk")
+            .translation
+            .vector,
+    );
+    let off_line = |q: &Vec<f64>| {
+        let p = tcp.fk_isometry(q).expect("fk").translation.vector;
+        let t = ((p - a).dot(&(b - a)) / (b - a).norm_squared()).clamp(0.0, 1.0);
+        (p - (a + (b - a) * t)).norm()
+    };
+    let samples = &line.trajectory.as_ref().expect("timed").positions;
+    let worst = samples.iter().map(off_line).fold(0.0, f64::max);
+    assert!(worst < 1e-3, "the hand leaves the line by {worst} m");
+    // It does not stop at its waypoints: the speed is zero only at the ends.
+    let speeds: Vec<f64> = line
+        .trajectory
+        .as_ref()
+        .expect("timed")
+        .velocities
+        .iter()
+        .map(|v| v.iter().map(|x| x * x).sum::<f64>().sqrt())
+        .collect();
+    let inner = &speeds[1..speeds.len() - 1];
+    assert!(
+        inner.iter().all(|v| *v > 1e-6),
+        "the motion stops on the way"
+    );
+
+    // Without straight actions the same step is planned.
+    let planned = plan_execution(
+        &view,
+        &[],
+        &r,
+        &robot,
+        None,
+        &ExecutionSettings {
+            straight_actions: false,
+            ..ExecutionSettings::default()
+        },
+    )
+    .unwrap_or_else(|e| panic!("execution planning failed: {e}"));
+    assert!(planned.motions[4].plan.path.len() < line.path.len());
 }
 
 #[test]

@@ -315,6 +315,7 @@ def run_episode(
             return _call(
                 "planning", copa.plan_motion, cam1, grasp, motion, start=world.joints(),
                 others=others1 if fuse_cameras else [], seed=seed, arm=arm,
+                velocity_scale=var.motion_speed, acceleration_scale=var.motion_speed,
             )
 
         try:

@@ -114,6 +114,9 @@ class Variation:
     scripted: Callable[["object", "Variation"], None]
     #: Whether the episode should watch a quantity during execution (name -> function of the world).
     watch: dict[str, Callable[["object"], float]] = field(default_factory=dict)
+    #: The fraction of the Panda's velocity and acceleration limits the post-grasp motion is timed
+    #: at: a kettle is tipped slowly, or the water is flung out rather than poured.
+    motion_speed: float = 1.0
 
     def objects_xml(self) -> str:
         """The MJCF of every body of the scene."""
@@ -420,24 +423,30 @@ def pour(seed: int) -> Variation:
     """Pour from a kettle into a cup: the kettle holds six balls; success when three or more end in
     the cup."""
     rng = np.random.default_rng(seed)
-    kx, ky = rng.uniform(0.42, 0.47), rng.uniform(-0.22, -0.12)
-    cx, cy = rng.uniform(0.58, 0.64), rng.uniform(0.06, 0.16)
+    # The handle is a flat tab standing 4 cm above the right (-y) rim and the spout juts out of
+    # the left wall, toward the cup; the water runs out over the left rim. Gripped from above
+    # across the tab, the kettle is carried upright and then tipped over its spout by tilting the
+    # hand to the left; past a quarter turn the rim swings under the handle, so the handle is held
+    # just beyond the cup.
+    kx, ky = rng.uniform(0.40, 0.46), rng.uniform(-0.24, -0.16)
+    cx, cy = rng.uniform(0.40, 0.48), rng.uniform(0.04, 0.12)
     kcol = PALETTE[str(rng.choice(["red", "orange", "purple"]))]
     ccol = PALETTE[str(rng.choice(["blue", "green", "teal"]))]
-    t, s, h = 0.004, 0.035, 0.08
+    t, s, h = 0.004, 0.035, 0.10
+    # Water runs out where balls would jam in a corner: the kettle's inside and the balls are
+    # slippery (contacts take the larger friction of the two geoms, so the grip is unchanged).
+    slick = 'friction="0.05 0.005 0.0001"'
     kettle = Body(
         "kettle",
         (kx, ky, 0.0),
         [
-            _box("kettle_body", (s, s, t / 2), (0, 0, t / 2), kcol, mass=0.1),
-            _box("kettle_body", (t / 2, s, h / 2), (-s + t / 2, 0, h / 2), kcol, mass=0.05),
-            _box("kettle_body", (t / 2, s, h / 2), (s - t / 2, 0, h / 2), kcol, mass=0.05),
-            _box("kettle_body", (s, t / 2, h / 2), (0, -s + t / 2, h / 2), kcol, mass=0.05),
-            _box("kettle_body", (s, t / 2, h / 2), (0, s - t / 2, h / 2), kcol, mass=0.05),
-            _box("kettle_handle", (0.01, 0.01, 0.035), (-s - 0.035, 0, 0.045), PALETTE["dark"], mass=0.03),
-            _box("kettle_handle", (0.02, 0.006, 0.006), (-s - 0.015, 0, 0.074), PALETTE["dark"], mass=0.01),
-            _box("kettle_handle", (0.02, 0.006, 0.006), (-s - 0.015, 0, 0.016), PALETTE["dark"], mass=0.01),
-            _box("kettle_spout", (0.045, 0.006, 0.006), (s + 0.03, 0, h - 0.005), kcol, euler=(0, -0.6, 0), mass=0.01),
+            _box("kettle_body", (s, s, t / 2), (0, 0, t / 2), kcol, mass=0.1, extra=slick),
+            _box("kettle_body", (t / 2, s, h / 2), (-s + t / 2, 0, h / 2), kcol, mass=0.05, extra=slick),
+            _box("kettle_body", (t / 2, s, h / 2), (s - t / 2, 0, h / 2), kcol, mass=0.05, extra=slick),
+            _box("kettle_body", (s, t / 2, h / 2), (0, -s + t / 2, h / 2), kcol, mass=0.05, extra=slick),
+            _box("kettle_body", (s, t / 2, h / 2), (0, s - t / 2, h / 2), kcol, mass=0.05, extra=slick),
+            _box("kettle_handle", (s, 0.008, 0.02), (0, -s + 0.004, h + 0.02), PALETTE["dark"], mass=0.03),
+            _box("kettle_spout", (0.007, 0.025, 0.007), (0, s + 0.019, h - 0.02), kcol, euler=(0.6, 0, 0), mass=0.01),
         ],
         yaw=float(rng.uniform(-0.25, 0.25)),
     )
@@ -445,15 +454,15 @@ def pour(seed: int) -> Variation:
     for k in range(6):
         px = kx + (-0.015 if k % 2 else 0.015)
         py = ky + (k // 2 - 1) * 0.02
-        balls.append(Body(f"ball{k}", (px, py, 0.015 + 0.02 * (k % 3)), [Geom("water", "sphere", (0.009,), (0, 0, 0), PALETTE["white"], mass=0.005)]))
+        balls.append(Body(f"ball{k}", (px, py, 0.015 + 0.02 * (k % 3)), [Geom("water", "sphere", (0.009,), (0, 0, 0), PALETTE["white"], mass=0.005, extra=slick)]))
     cup = _cup("cup_body", cx, cy, ccol)
     bodies = [kettle, cup, *balls, _distractor(rng, [(kx, ky), (cx, cy)])]
     constraints = f"""<Start Constraint>
 1. Keep the current orientation.
-2. Point {{kettle_spout.id}} is inside the box from {_above(cx, cy, 0.15, 0.17, 0.015)}.
+2. Point {{kettle_handle.id}} is inside the box from {_above(cx, cy + 0.035, 0.24, 0.26, 0.015)}.
 <End Constraint>
 <Start Subsequent Actions>
-1. Rotate the end-effector 100 degrees.
+1. Tilt the end-effector 120 degrees to the left.
 <End Subsequent Actions>"""
 
     def success(world, var) -> bool:
@@ -470,7 +479,8 @@ def pour(seed: int) -> Variation:
 
     return Variation(
         "pour", seed, "pour the water from the kettle into the cup", "Pour water from the kettle to the cup.",
-        bodies, "kettle_handle", ["kettle_spout", "cup"], constraints, {"cup": (cx, cy)}, success, scripted,
+        bodies, "kettle_handle", ["kettle_handle", "kettle_spout", "cup"], constraints, {"cup": (cx, cy)}, success, scripted,
+        motion_speed=0.1,
     )
 
 
