@@ -16,7 +16,7 @@ use crate::error::{PlanError, Result};
 use crate::kin::Kin;
 use crate::moveit::{AttachedObject, Scene};
 use crate::robot::RobotCollision;
-use crate::world::{BATCH, SPHERE_PAD, SphereBatch, World, point_box_dist2};
+use crate::world::{BATCH, FAR, SPHERE_PAD, SphereBatch, World, point_box_dist2};
 
 /// Default motion resolution: samples per radian of joint-space (Euclidean) distance.
 pub const DEFAULT_RESOLUTION: f64 = 32.0;
@@ -874,13 +874,97 @@ impl Checker {
         }
         let coarse = pad > coarse_above;
         let mut sub = [0u32; MAX];
+        // Per candidate, the groups it touches, all groups at once.
+        let mut masks = [0u64; MAX];
+        let masks = &mut masks[..n];
+        let groups = l.clusters.len();
+        if groups <= 8 {
+            self.group_masks::<8>(l, pose, pad, &cands[..n], masks);
+        } else if groups <= 16 {
+            self.group_masks::<16>(l, pose, pad, &cands[..n], masks);
+        } else if groups <= 24 {
+            self.group_masks::<24>(l, pose, pad, &cands[..n], masks);
+        } else if groups <= 32 {
+            self.group_masks::<32>(l, pose, pad, &cands[..n], masks);
+        } else {
+            return self.link_world_groups(i, pose, pad, coarse, &cands[..n]);
+        }
+        let mut todo = masks.iter().fold(0u64, |a, m| a | m);
+        while todo != 0 {
+            let k = todo.trailing_zeros() as usize;
+            todo &= todo - 1;
+            let mut m = 0;
+            for (&o, mask) in cands[..n].iter().zip(masks.iter()) {
+                if (mask >> k) & 1 == 1 {
+                    sub[m] = o;
+                    m += 1;
+                }
+            }
+            let c = &l.clusters[k];
+            if coarse {
+                return Some(self.world.object_of(sub[0]));
+            }
+            let fine = &l.fine[c.start as usize..c.end as usize];
+            if fine.len() <= BATCH {
+                let batch = SphereBatch::place(pose, fine, pad);
+                if let Some(o) = self.world.batch_hit_among(&sub[..m], &batch) {
+                    return Some(o);
+                }
+                continue;
+            }
+            for s in fine {
+                if let Some(o) = self.world.hit_among(&sub[..m], place(pose, s), s[3] + pad) {
+                    return Some(o);
+                }
+            }
+        }
+        None
+    }
+
+    /// For link `l` (at most `L` groups) at chain-link pose `pose`, every group's bound grown
+    /// by `pad` against each candidate shape at once: `masks[j]` gets bit `k` when group `k`
+    /// touches `cands[j]` (the test [`World::filter`] makes).
+    #[inline(always)]
+    fn group_masks<const L: usize>(
+        &self,
+        l: &crate::robot::LinkGeom,
+        pose: &Pose32,
+        pad: f32,
+        cands: &[u32],
+        masks: &mut [u64],
+    ) {
+        // Unused lanes: a point of radius 0 far from every shape.
+        let (mut x, mut y, mut z, mut r) = ([FAR; L], [FAR; L], [FAR; L], [0.0f32; L]);
+        for (k, c) in l.clusters.iter().take(L).enumerate() {
+            let p = place(pose, &c.bound);
+            (x[k], y[k], z[k], r[k]) = (p[0], p[1], p[2], c.bound[3] + pad);
+        }
+        let used = if l.clusters.len() >= 64 {
+            u64::MAX
+        } else {
+            (1u64 << l.clusters.len()) - 1
+        };
+        for (&o, m) in cands.iter().zip(masks.iter_mut()) {
+            *m = self.world.lanes_touching(o, &x, &y, &z, &r) & used;
+        }
+    }
+
+    /// The group and fine-sphere stage of [`Checker::link_world_upto`] one group at a time
+    /// (links with more groups than [`Checker::group_masks`] holds).
+    fn link_world_groups(
+        &self,
+        i: usize,
+        pose: &Pose32,
+        pad: f32,
+        coarse: bool,
+        cands: &[u32],
+    ) -> Option<u32> {
+        let l = &self.robot.links[i];
+        let mut sub = [0u32; NEAR];
         for c in &l.clusters {
-            let m = self.world.filter(
-                &cands[..n],
-                place(pose, &c.bound),
-                c.bound[3] + pad,
-                &mut sub,
-            );
+            let m = self
+                .world
+                .filter(cands, place(pose, &c.bound), c.bound[3] + pad, &mut sub);
             if m == 0 {
                 continue;
             }

@@ -781,6 +781,74 @@ impl World {
         None
     }
 
+    /// Which of `L` spheres (lanes of `x`, `y`, `z`, `r`; radii padded by [`SPHERE_PAD`])
+    /// touch the shape at hierarchy-order index `i`: bit `k` for lane `k`, set exactly when
+    /// [`World::filter`] would keep the shape for that sphere (the same bounding-box test and
+    /// closed forms, lane by lane so that the compiler vectorises them).
+    #[inline(always)]
+    pub(crate) fn lanes_touching<const L: usize>(
+        &self,
+        i: u32,
+        x: &[f32; L],
+        y: &[f32; L],
+        z: &[f32; L],
+        r: &[f32; L],
+    ) -> u64 {
+        let o = &self.sorted[i as usize];
+        let mut rp = [0.0f32; L];
+        let mut r2 = [0.0f32; L];
+        let mut hit = [false; L];
+        for k in 0..L {
+            rp[k] = r[k] + SPHERE_PAD;
+            r2[k] = rp[k] * rp[k];
+            hit[k] = box_dist2([x[k], y[k], z[k]], o.lo, o.hi) <= r2[k];
+        }
+        match o.prim {
+            Prim::Aabb { lo, hi } => {
+                for k in 0..L {
+                    hit[k] &= box_dist2([x[k], y[k], z[k]], lo, hi) <= r2[k];
+                }
+            }
+            Prim::Box { inv, half } => {
+                for k in 0..L {
+                    let p = inv.apply([x[k], y[k], z[k]]);
+                    let mut d2 = 0.0;
+                    for a in 0..3 {
+                        let d = (p[a].abs() - half[a]).max(0.0);
+                        d2 += d * d;
+                    }
+                    hit[k] &= d2 <= r2[k];
+                }
+            }
+            Prim::Sphere { c: sc, r: rs } => {
+                for k in 0..L {
+                    let d = [x[k] - sc[0], y[k] - sc[1], z[k] - sc[2]];
+                    let rr = rp[k] + rs;
+                    hit[k] &= d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= rr * rr;
+                }
+            }
+            Prim::Cylinder { inv, r: rc, hh } => {
+                for k in 0..L {
+                    let p = inv.apply([x[k], y[k], z[k]]);
+                    let radial = (p[0] * p[0] + p[1] * p[1]).sqrt();
+                    let dr = (radial - rc).max(0.0);
+                    let dz = (p[2].abs() - hh).max(0.0);
+                    hit[k] &= dr * dr + dz * dz <= r2[k];
+                }
+            }
+            Prim::Capsule { .. } | Prim::Mesh { .. } => {
+                for k in 0..L {
+                    hit[k] = hit[k] && self.prim_hit(&o.prim, [x[k], y[k], z[k]], rp[k], r2[k]);
+                }
+            }
+        }
+        let mut mask = 0u64;
+        for (k, h) in hit.iter().enumerate() {
+            mask |= u64::from(*h) << k;
+        }
+        mask
+    }
+
     #[inline(always)]
     fn prim_hit(&self, prim: &Prim, c: [f32; 3], r: f32, r2: f32) -> bool {
         match *prim {
@@ -1136,7 +1204,7 @@ pub(crate) struct SphereBatch {
 
 /// Where unused lanes of a [`SphereBatch`] sit: far from every shape, and small enough that
 /// squares and sums stay finite.
-const FAR: f32 = 1e15;
+pub(crate) const FAR: f32 = 1e15;
 
 impl SphereBatch {
     /// `spheres` (`[x, y, z, r]` in the frame of `pose`, at most [`BATCH`]) placed by `pose`,
@@ -1455,7 +1523,7 @@ mod tests {
         )
         .expect("trimesh");
         let all: Vec<u32> = (0..w.sorted.len() as u32).collect();
-        let (mut hits, mut exact_hits) = (0, 0);
+        let (mut hits, mut exact_hits, mut masks_set) = (0, 0, 0);
         for _ in 0..3000 {
             // A group of spheres near one random point, placed by a random pose.
             let (pose, _) = random_box(&mut rng);
@@ -1484,6 +1552,23 @@ mod tests {
                 w.hit_among(&all, c, s[3] + grow).is_some()
             });
             assert_eq!(ours, single, "batched and single tests differ");
+            // Lane masks: shape by shape, the spheres `filter` keeps it for.
+            let (mut x, mut y, mut z, mut r) = ([FAR; 32], [FAR; 32], [FAR; 32], [0.0f32; 32]);
+            for (k, s) in spheres.iter().enumerate() {
+                let c = pose.apply([s[0], s[1], s[2]]);
+                (x[k], y[k], z[k], r[k]) = (c[0], c[1], c[2], s[3] + grow);
+            }
+            for &i in &all {
+                let mask = w.lanes_touching(i, &x, &y, &z, &r);
+                let mut want = 0u64;
+                for k in 0..32 {
+                    let mut out = [0u32; 1];
+                    let kept = w.filter(&[i], [x[k], y[k], z[k]], r[k], &mut out);
+                    want |= u64::from(kept == 1) << k;
+                }
+                assert_eq!(mask, want, "lane mask of shape {i}");
+                masks_set += usize::from(mask != 0);
+            }
             let exact = spheres.iter().any(|s| {
                 let c = pose.apply([s[0], s[1], s[2]]);
                 w.ball_exact(c, s[3] + grow, |_| false).is_some()
@@ -1498,6 +1583,7 @@ mod tests {
             exact_hits > 300 && hits < 2900,
             "{exact_hits} exact contacts, {hits} batched"
         );
+        assert!(masks_set > 300, "{masks_set} shapes touched by a lane");
     }
 
     #[test]
