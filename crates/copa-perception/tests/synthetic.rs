@@ -302,30 +302,30 @@ fn antipodal_grasps_are_collision_free_and_close_on_the_object() {
     );
 }
 
+/// The grasps proposed on a bar of half extents `half` standing on the table at `yaw`, and the
+/// bar's long axis.
+fn grasps_on_a_bar(half: [f64; 3], yaw: f64) -> (Vec<Grasp>, Vector3<f64>) {
+    let scene = Scene {
+        objects: vec![
+            table(),
+            cuboid(2, [0.0, 0.0, half[2]], half, yaw, [200, 160, 40]),
+        ],
+    };
+    let f = fixture(&scene);
+    let target = f.r.mask(2);
+    let grasps = AntipodalSampler::default()
+        .propose(&f.grasp_input(&target))
+        .expect("grasps");
+    (grasps, Vector3::new(yaw.cos(), yaw.sin(), 0.0))
+}
+
 #[test]
 fn the_best_grasps_on_a_stick_close_square_across_it() {
     // A flat stick at several yaws: the fingers should close across it, not askew (the fingers
     // would turn it in the hand by the difference).
     for yaw in [0.2f64, 0.9, -0.6] {
-        let scene = Scene {
-            objects: vec![
-                table(),
-                cuboid(
-                    2,
-                    [0.0, 0.0, 0.02],
-                    [0.11, 0.008, 0.02],
-                    yaw,
-                    [200, 160, 40],
-                ),
-            ],
-        };
-        let f = fixture(&scene);
-        let target = f.r.mask(2);
-        let grasps = AntipodalSampler::default()
-            .propose(&f.grasp_input(&target))
-            .expect("grasps");
+        let (grasps, along) = grasps_on_a_bar([0.11, 0.008, 0.02], yaw);
         assert!(grasps.len() >= 3, "yaw {yaw}: {} grasps", grasps.len());
-        let along = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
         for g in grasps.iter().take(3) {
             let askew = g.closing().dot(&along).abs().asin().to_degrees();
             assert!(
@@ -343,25 +343,8 @@ fn the_best_grasps_on_a_short_tab_hold_it_with_the_whole_pads() {
     // pads at least 80% on it (at most 1 cm off its middle); without the coverage term the
     // third best hangs 1.2 to 1.6 cm off.
     for yaw in [0.0f64, 0.7] {
-        let scene = Scene {
-            objects: vec![
-                table(),
-                cuboid(
-                    2,
-                    [0.0, 0.0, 0.03],
-                    [0.016, 0.008, 0.03],
-                    yaw,
-                    [200, 160, 40],
-                ),
-            ],
-        };
-        let f = fixture(&scene);
-        let target = f.r.mask(2);
-        let grasps = AntipodalSampler::default()
-            .propose(&f.grasp_input(&target))
-            .expect("grasps");
+        let (grasps, along) = grasps_on_a_bar([0.016, 0.008, 0.03], yaw);
         assert!(!grasps.is_empty(), "yaw {yaw}: no grasp");
-        let along = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
         for g in grasps.iter().take(3) {
             let off = g.centre().coords.dot(&along).abs();
             assert!(

@@ -100,7 +100,9 @@ pub use robot::{
 };
 pub use rrt::{PlanReport, PlanStatus, PlannerSettings, Sampler, rrt_connect};
 pub use simplify::{SimplifyReport, path_length, simplify};
-pub use trajectory::{Trajectory, time_parameterize, validate_path, validate_trajectory};
+pub use trajectory::{
+    Trajectory, time_as_one_motion, time_parameterize, validate_path, validate_trajectory,
+};
 pub use world::World;
 
 /// The parry3d version this crate is built on, for callers that build their own shapes.

@@ -60,19 +60,49 @@ impl Segment {
     }
 }
 
-/// Times `path` within the velocity and acceleration limits (one per joint) and samples it at
-/// `rate_hz`.
-///
-/// # Errors
-/// [`PlanError::BadSetting`] for non-positive limits or rate, or lengths that do not match;
-/// [`PlanError::WrongDof`] for waypoints of different lengths.
-pub fn time_parameterize(
+impl Segment {
+    /// A trapezoidal (or triangular) profile over `length` at speed `v` and acceleration `a`.
+    fn new(start: f64, from: Vec<f64>, dir: Vec<f64>, length: f64, v: f64, a: f64) -> Self {
+        let (t_acc, t_total, v) = if length >= v * v / a {
+            (v / a, 2.0 * v / a + (length - v * v / a) / v, v)
+        } else {
+            let vp = (length * a).sqrt();
+            (vp / a, 2.0 * vp / a, vp)
+        };
+        Segment {
+            start,
+            from,
+            dir,
+            length,
+            v,
+            a,
+            t_acc,
+            t_total,
+        }
+    }
+}
+
+/// The speed and acceleration along the unit joint-space direction `dir` that keep every joint
+/// within its limits, and within `v` and `a`.
+fn speed_limits(dir: &[f64], vel: &[f64], acc: &[f64], mut v: f64, mut a: f64) -> (f64, f64) {
+    for (j, u) in dir.iter().enumerate() {
+        let u = u.abs();
+        if u > 1e-15 {
+            v = v.min(vel[j] / u);
+            a = a.min(acc[j] / u);
+        }
+    }
+    (v, a)
+}
+
+/// Checks the inputs of the timing functions; the number of joints.
+fn check_timing(
     path: &[Vec<f64>],
     joint_names: &[String],
     velocity_limits: &[f64],
     acceleration_limits: &[f64],
     rate_hz: f64,
-) -> Result<Trajectory> {
+) -> Result<usize> {
     let dof = velocity_limits.len();
     let bad = |name: &'static str, message: String| PlanError::BadSetting { name, message };
     if acceleration_limits.len() != dof || joint_names.len() != dof {
@@ -102,6 +132,29 @@ pub fn time_parameterize(
             got: w.len(),
         });
     }
+    Ok(dof)
+}
+
+/// Times `path` within the velocity and acceleration limits (one per joint) and samples it at
+/// `rate_hz`.
+///
+/// # Errors
+/// [`PlanError::BadSetting`] for non-positive limits or rate, or lengths that do not match;
+/// [`PlanError::WrongDof`] for waypoints of different lengths.
+pub fn time_parameterize(
+    path: &[Vec<f64>],
+    joint_names: &[String],
+    velocity_limits: &[f64],
+    acceleration_limits: &[f64],
+    rate_hz: f64,
+) -> Result<Trajectory> {
+    let dof = check_timing(
+        path,
+        joint_names,
+        velocity_limits,
+        acceleration_limits,
+        rate_hz,
+    )?;
     let mut segments = Vec::new();
     let mut t0 = 0.0;
     for w in path.windows(2) {
@@ -114,32 +167,16 @@ pub fn time_parameterize(
             .zip(&w[1])
             .map(|(a, b)| (b - a) / length)
             .collect();
-        let mut v = f64::INFINITY;
-        let mut a = f64::INFINITY;
-        for j in 0..dof {
-            let u = dir[j].abs();
-            if u > 1e-15 {
-                v = v.min(velocity_limits[j] / u);
-                a = a.min(acceleration_limits[j] / u);
-            }
-        }
-        let (t_acc, t_total, v) = if length >= v * v / a {
-            (v / a, 2.0 * v / a + (length - v * v / a) / v, v)
-        } else {
-            let vp = (length * a).sqrt();
-            (vp / a, 2.0 * vp / a, vp)
-        };
-        segments.push(Segment {
-            start: t0,
-            from: w[0].clone(),
-            dir,
-            length,
-            v,
-            a,
-            t_acc,
-            t_total,
-        });
-        t0 += t_total;
+        let (v, a) = speed_limits(
+            &dir,
+            velocity_limits,
+            acceleration_limits,
+            f64::INFINITY,
+            f64::INFINITY,
+        );
+        let seg = Segment::new(t0, w[0].clone(), dir, length, v, a);
+        t0 += seg.t_total;
+        segments.push(seg);
     }
     let mut traj = Trajectory {
         joint_names: joint_names.to_vec(),
@@ -189,6 +226,92 @@ pub fn time_parameterize(
         }
     }
     // End exactly on the last waypoint.
+    if let (Some(last), Some(q)) = (path.last(), traj.positions.last_mut()) {
+        q.clone_from(last);
+    }
+    Ok(traj)
+}
+
+/// Times `path` as one motion: a single trapezoidal speed profile along its whole joint-space
+/// length, at the speed and acceleration the tightest joint of any of its steps allows, so the
+/// robot passes its waypoints at speed instead of stopping at each ([`time_parameterize`]). It
+/// still follows the straight steps between them, with a change of direction at each waypoint:
+/// meant for dense, smooth paths (IK solutions along a straight line of the hand), where those
+/// changes are small. Sampled at `rate_hz`, ending exactly on the last waypoint.
+///
+/// # Errors
+/// As [`time_parameterize`].
+pub fn time_as_one_motion(
+    path: &[Vec<f64>],
+    joint_names: &[String],
+    velocity_limits: &[f64],
+    acceleration_limits: &[f64],
+    rate_hz: f64,
+) -> Result<Trajectory> {
+    let dof = check_timing(
+        path,
+        joint_names,
+        velocity_limits,
+        acceleration_limits,
+        rate_hz,
+    )?;
+    let mut traj = Trajectory {
+        joint_names: joint_names.to_vec(),
+        times: Vec::new(),
+        positions: Vec::new(),
+        velocities: Vec::new(),
+        accelerations: Vec::new(),
+    };
+    let Some(first) = path.first() else {
+        return Ok(traj);
+    };
+    // The arc length at each waypoint and the direction of each step.
+    let mut at = vec![0.0];
+    let mut dirs: Vec<Vec<f64>> = Vec::new();
+    let (mut v, mut a) = (f64::INFINITY, f64::INFINITY);
+    for w in path.windows(2) {
+        let len = distance(&w[0], &w[1]);
+        let dir: Vec<f64> = if len > 1e-12 {
+            w[0].iter().zip(&w[1]).map(|(p, q)| (q - p) / len).collect()
+        } else {
+            vec![0.0; dof]
+        };
+        (v, a) = speed_limits(&dir, velocity_limits, acceleration_limits, v, a);
+        at.push(at[at.len() - 1] + len);
+        dirs.push(dir);
+    }
+    let total = at[at.len() - 1];
+    traj.times.push(0.0);
+    traj.positions.push(first.clone());
+    traj.velocities.push(vec![0.0; dof]);
+    traj.accelerations.push(vec![0.0; dof]);
+    if !(total > 1e-12 && v.is_finite() && a.is_finite()) {
+        return Ok(traj);
+    }
+    let whole = Segment::new(0.0, Vec::new(), Vec::new(), total, v, a);
+    let dt = 1.0 / rate_hz;
+    let mut k = 0;
+    for i in 1.. {
+        let t = (f64::from(i) * dt).min(whole.t_total);
+        let (s, sd, sdd) = whole.at(t);
+        while k + 1 < dirs.len() && at[k + 1] < s {
+            k += 1;
+        }
+        let q = path[k]
+            .iter()
+            .zip(&dirs[k])
+            .map(|(p, u)| p + u * (s - at[k]))
+            .collect();
+        traj.times.push(t);
+        traj.positions.push(q);
+        traj.velocities
+            .push(dirs[k].iter().map(|u| u * sd).collect());
+        traj.accelerations
+            .push(dirs[k].iter().map(|u| u * sdd).collect());
+        if t >= whole.t_total {
+            break;
+        }
+    }
     if let (Some(last), Some(q)) = (path.last(), traj.positions.last_mut()) {
         q.clone_from(last);
     }
@@ -262,4 +385,61 @@ pub fn validate_trajectory(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_dense_path_is_timed_as_one_motion_within_the_limits() {
+        // A bent line of three steps in two joints, then a repeated waypoint.
+        let path = vec![
+            vec![0.0, 0.0],
+            vec![0.1, 0.02],
+            vec![0.2, 0.05],
+            vec![0.3, 0.09],
+            vec![0.3, 0.09],
+        ];
+        let names = vec!["a".to_owned(), "b".to_owned()];
+        let (vel, acc) = ([1.0, 0.5], [4.0, 2.0]);
+        let t = time_as_one_motion(&path, &names, &vel, &acc, 200.0).expect("timed");
+        assert_eq!(t.positions.first(), path.first());
+        assert_eq!(t.positions.last(), path.last());
+        assert!(t.times.windows(2).all(|w| w[1] > w[0]), "times increase");
+        for (q, (v, a)) in t
+            .positions
+            .iter()
+            .zip(t.velocities.iter().zip(&t.accelerations))
+        {
+            for j in 0..2 {
+                assert!(
+                    v[j].abs() <= vel[j] * (1.0 + 1e-9),
+                    "{v:?} over the speed limit"
+                );
+                assert!(
+                    a[j].abs() <= acc[j] * (1.0 + 1e-9),
+                    "{a:?} over the acceleration limit"
+                );
+            }
+            let on = path.windows(2).any(|w| {
+                let d = distance(&w[0], &w[1]);
+                d < 1e-12 || (distance(&w[0], q) + distance(q, &w[1]) - d).abs() < 1e-9
+            });
+            assert!(on, "{q:?} is off the path");
+        }
+        // The middle waypoint is passed at speed; stopping at each waypoint takes longer.
+        let near = |p: &Vec<f64>| distance(p, &path[2]);
+        let k = (0..t.positions.len())
+            .min_by(|&i, &j| near(&t.positions[i]).total_cmp(&near(&t.positions[j])))
+            .expect("samples");
+        let speed = t.velocities[k].iter().map(|x| x * x).sum::<f64>().sqrt();
+        assert!(speed > 0.1, "it stops at a waypoint ({speed} rad/s)");
+        let stops = time_parameterize(&path, &names, &vel, &acc, 200.0).expect("timed");
+        assert!(t.duration() < stops.duration());
+        // One point is one sample; bad limits are refused as by time_parameterize.
+        let still = time_as_one_motion(&path[..1], &names, &vel, &acc, 200.0).expect("timed");
+        assert_eq!(still.positions, vec![path[0].clone()]);
+        assert!(time_as_one_motion(&path, &names, &[1.0, 0.0], &acc, 200.0).is_err());
+    }
 }

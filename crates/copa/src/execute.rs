@@ -695,120 +695,9 @@ fn line_waypoints(
     Some(out)
 }
 
-/// Times a straight-line action's waypoints as one motion: a single trapezoidal speed profile
-/// along the path's joint-space length, at the speed and acceleration the tightest joint of any
-/// of its steps allows, so the hand does not stop at every waypoint (a planned path's segments
-/// each start and end at rest). The waypoints are close and the line smooth, so the direction
-/// changes between steps are small. Sampled at `rate_hz`, with the last waypoint exactly.
-fn time_line(
-    path: &[Vec<f64>],
-    joint_names: &[String],
-    velocity_limits: &[f64],
-    acceleration_limits: &[f64],
-    rate_hz: f64,
-) -> Trajectory {
-    let mut trajectory = Trajectory {
-        joint_names: joint_names.to_vec(),
-        times: Vec::new(),
-        positions: Vec::new(),
-        velocities: Vec::new(),
-        accelerations: Vec::new(),
-    };
-    let Some(first) = path.first() else {
-        return trajectory;
-    };
-    let dof = first.len();
-    // Arc length at each waypoint, and the unit direction of each step.
-    let mut at = vec![0.0];
-    let mut dirs: Vec<Vec<f64>> = Vec::new();
-    let (mut v, mut a) = (f64::INFINITY, f64::INFINITY);
-    for w in path.windows(2) {
-        let len = copa_plan::distance(&w[0], &w[1]);
-        let dir: Vec<f64> = if len > 1e-12 {
-            w[0].iter().zip(&w[1]).map(|(p, q)| (q - p) / len).collect()
-        } else {
-            vec![0.0; dof]
-        };
-        for j in 0..dof {
-            let u = dir[j].abs();
-            if u > 1e-12 {
-                v = v.min(velocity_limits[j] / u);
-                a = a.min(acceleration_limits[j] / u);
-            }
-        }
-        at.push(at.last().copied().unwrap_or(0.0) + len);
-        dirs.push(dir);
-    }
-    let total = at.last().copied().unwrap_or(0.0);
-    let push = |t: &mut Trajectory, time: f64, q: Vec<f64>, qd: Vec<f64>, qdd: Vec<f64>| {
-        t.times.push(time);
-        t.positions.push(q);
-        t.velocities.push(qd);
-        t.accelerations.push(qdd);
-    };
-    if !(total > 1e-12 && v.is_finite() && a.is_finite() && rate_hz > 0.0) {
-        push(
-            &mut trajectory,
-            0.0,
-            first.clone(),
-            vec![0.0; dof],
-            vec![0.0; dof],
-        );
-        return trajectory;
-    }
-    // Trapezoid (or triangle) on the whole length.
-    let (t_acc, t_total, v) = if total >= v * v / a {
-        (v / a, 2.0 * v / a + (total - v * v / a) / v, v)
-    } else {
-        let peak = (total * a).sqrt();
-        (peak / a, 2.0 * peak / a, peak)
-    };
-    let profile = |t: f64| -> (f64, f64, f64) {
-        if t < t_acc {
-            (0.5 * a * t * t, a * t, a)
-        } else if t <= t_total - t_acc {
-            (0.5 * a * t_acc * t_acc + v * (t - t_acc), v, 0.0)
-        } else {
-            let r = (t_total - t).max(0.0);
-            (total - 0.5 * a * r * r, a * r, -a)
-        }
-    };
-    let steps = (t_total * rate_hz).ceil().max(1.0) as usize;
-    let mut k = 0;
-    for i in 0..=steps {
-        let t = (i as f64 / rate_hz).min(t_total);
-        let (s, sd, sdd) = profile(t);
-        while k + 1 < dirs.len() && at[k + 1] < s {
-            k += 1;
-        }
-        let f = s - at[k];
-        let q: Vec<f64> = path[k]
-            .iter()
-            .zip(&dirs[k])
-            .map(|(p, d)| p + d * f)
-            .collect();
-        let q = if i == steps {
-            path[path.len() - 1].clone()
-        } else {
-            q
-        };
-        push(
-            &mut trajectory,
-            t,
-            q,
-            dirs[k].iter().map(|d| d * sd).collect(),
-            dirs[k].iter().map(|d| d * sdd).collect(),
-        );
-        if t >= t_total {
-            break;
-        }
-    }
-    trajectory
-}
-
 /// The segment through `path` (from its first waypoint, through every one, to its last), timed
-/// as one motion within the limits of `settings` ([`time_line`]) and validated like a planned
-/// one; `None` when a motion between two waypoints is not free.
+/// as one motion within the limits of `settings` ([`copa_plan::time_as_one_motion`]) and
+/// validated like a planned one; `None` when a motion between two waypoints is not free.
 fn follow_line(
     checker: &Checker,
     path: Vec<Vec<f64>>,
@@ -820,13 +709,14 @@ fn follow_line(
     }
     let robot = checker.robot();
     let scaled = |limits: &[f64], k: f64| limits.iter().map(|v| v * k).collect::<Vec<_>>();
-    let trajectory = time_line(
+    let trajectory = copa_plan::time_as_one_motion(
         &path,
         robot.chain().joint_names(),
         &scaled(robot.velocity_limits(), settings.velocity_scale),
         &scaled(robot.acceleration_limits(), settings.acceleration_scale),
         settings.rate_hz,
-    );
+    )
+    .map_err(|e| component(Stage::Planning, e))?;
     if copa_plan::validate_trajectory(checker, &trajectory, copa_plan::VALIDATION_RESOLUTION)
         .is_err()
     {
@@ -1066,63 +956,6 @@ pub(crate) fn join(motions: &[Motion], joint_names: &[String]) -> Trajectory {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn a_line_is_timed_as_one_motion_within_the_limits() {
-        // A bent line of three steps in two joints, then a repeated waypoint.
-        let path = vec![
-            vec![0.0, 0.0],
-            vec![0.1, 0.02],
-            vec![0.2, 0.05],
-            vec![0.3, 0.09],
-            vec![0.3, 0.09],
-        ];
-        let names = vec!["a".to_owned(), "b".to_owned()];
-        let (vel, acc) = ([1.0, 0.5], [4.0, 2.0]);
-        let t = time_line(&path, &names, &vel, &acc, 200.0);
-        assert_eq!(t.positions.first(), path.first());
-        assert_eq!(t.positions.last(), path.last());
-        assert!(t.times.windows(2).all(|w| w[1] > w[0]), "times increase");
-        for (q, (v, a)) in t
-            .positions
-            .iter()
-            .zip(t.velocities.iter().zip(&t.accelerations))
-        {
-            for j in 0..2 {
-                assert!(
-                    v[j].abs() <= vel[j] * (1.0 + 1e-9),
-                    "{v:?} over the speed limit"
-                );
-                assert!(
-                    a[j].abs() <= acc[j] * (1.0 + 1e-9),
-                    "{a:?} over the acceleration limit"
-                );
-            }
-            // Every sample lies on the polyline.
-            let on = path.windows(2).any(|w| {
-                let d = copa_plan::distance(&w[0], &w[1]);
-                d < 1e-12
-                    || (copa_plan::distance(&w[0], q) + copa_plan::distance(q, &w[1]) - d).abs()
-                        < 1e-9
-            });
-            assert!(on, "{q:?} is off the line");
-        }
-        // It slows down only at the ends: the middle waypoint is passed at speed.
-        let k = t
-            .positions
-            .iter()
-            .enumerate()
-            .min_by(|(_, p), (_, q)| {
-                copa_plan::distance(p, &path[2]).total_cmp(&copa_plan::distance(q, &path[2]))
-            })
-            .map(|(k, _)| k)
-            .expect("samples");
-        let speed = t.velocities[k].iter().map(|x| x * x).sum::<f64>().sqrt();
-        assert!(speed > 0.1, "it stops at a waypoint ({speed} rad/s)");
-        // A path of one point is a single sample.
-        let still = time_line(&path[..1], &names, &vel, &acc, 200.0);
-        assert_eq!(still.positions, vec![path[0].clone()]);
-    }
 
     /// The points of a 20 x 3 x 3 cm bar lying on the table (z = 0), every 5 mm.
     fn bar() -> Vec<Point3<f64>> {
