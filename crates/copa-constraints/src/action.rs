@@ -157,12 +157,18 @@ impl fmt::Display for Action {
                     num(angle.to_degrees())
                 )
             }
-            Action::Tilt { direction, angle } => write!(
-                f,
-                "Tilt the end-effector {} degrees to the {}.",
-                num(angle.to_degrees()),
-                direction.word()
-            ),
+            Action::Tilt { direction, angle } => {
+                let to = match direction {
+                    Direction::Left | Direction::Right => "to the ",
+                    _ => "",
+                };
+                write!(
+                    f,
+                    "Tilt the end-effector {} degrees {to}{}.",
+                    num(angle.to_degrees()),
+                    direction.word()
+                )
+            }
             Action::OpenGripper => write!(f, "Open the gripper."),
             Action::CloseGripper => write!(f, "Close the gripper."),
         }

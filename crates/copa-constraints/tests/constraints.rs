@@ -65,8 +65,9 @@ const EVERY_FORM: &str = "<Start Constraint>
 6. Move backward 10 cm.
 7. Rotate the end-effector 180 degrees.
 8. Tilt the end-effector 100 degrees to the left.
-9. Open the gripper.
-10. Close the gripper.
+9. Tilt the end-effector 30 degrees forward.
+10. Open the gripper.
+11. Close the gripper.
 <End Subsequent Actions>
 ";
 
@@ -74,7 +75,7 @@ const EVERY_FORM: &str = "<Start Constraint>
 fn every_form_parses_and_prints_back_to_its_canonical_sentence() {
     let set = parse_text(EVERY_FORM).expect("parses");
     assert_eq!(set.constraints.len(), 19);
-    assert_eq!(set.actions.len(), 10);
+    assert_eq!(set.actions.len(), 11);
     for (c, line) in set.constraints.iter().zip(EVERY_FORM.lines().skip(1)) {
         let written = line.split_once(". ").expect("numbered").1;
         assert_eq!(c.sentence(), written, "canonical sentence");
