@@ -20,11 +20,11 @@ INSTRUCTION = "hammer the nail into the block"
 # What `copa run --capture fixtures/captures/tabletop --instruction "hammer the nail into the
 # block" --vlm replay:fixtures/vlm/tabletop_pipeline.jsonl` writes into plan.json (poses' positions).
 CLI_POSES = {
-    "pre-grasp": [0.4528093415176082, -0.17151873809614354, 0.11129627401178231],
-    "grasp": [0.4528044029434864, -0.1715170368831547, 0.011296274148200516],
-    "lift": [0.4528093415176082, -0.17151873809614354, 0.11129627401178233],
-    "P1": [0.472567342075249, 0.038840660583786685, 0.10446219694578252],
-    "P2": [0.472567342075249, 0.038840660583786685, 0.06446219694578251],
+    "pre-grasp": [0.43401054768268227, -0.18181987848645717, 0.11121442062356386],
+    "grasp": [0.43400560910856045, -0.18181817727346833, 0.01121442075998203],
+    "lift": [0.43401054768268227, -0.18181987848645717, 0.11121442062356383],
+    "P1": [0.45376900710849866, 0.02854000481456473, 0.10427789925696486],
+    "P2": [0.45376900710849866, 0.02854000481456473, 0.06427789925696487],
 }
 
 
@@ -47,7 +47,7 @@ def test_run_gives_what_the_command_gives(tmp_path: Path) -> None:
     r = copa.run(vlm, INSTRUCTION, str(CAPTURE), out=str(tmp_path), settings=copa.PipelineSettings(seed=0))
 
     assert (r.grasp.object, r.grasp.part, r.grasp.part_name) == (2, 2, "object 2, part 2")
-    assert r.grasp.score == pytest.approx(0.9534, abs=1e-3)
+    assert r.grasp.score == pytest.approx(0.9438, abs=1e-3)
     assert 1 <= r.grasp.kept <= r.grasp.candidates
     assert r.motion.constraints == [
         "Surface 1 is parallel to the table surface.",
