@@ -904,21 +904,31 @@ impl Checker {
             if coarse {
                 return Some(self.world.object_of(sub[0]));
             }
-            let fine = &l.fine[c.start as usize..c.end as usize];
-            if fine.len() <= BATCH {
-                let batch = SphereBatch::place(pose, fine, pad);
-                if let Some(o) = self.world.batch_hit_among(&sub[..m], &batch) {
-                    return Some(o);
-                }
-                continue;
-            }
-            for s in fine {
-                if let Some(o) = self.world.hit_among(&sub[..m], place(pose, s), s[3] + pad) {
-                    return Some(o);
-                }
+            if let Some(o) = self.fine_hit(l, c, pose, pad, &sub[..m]) {
+                return Some(o);
             }
         }
         None
+    }
+
+    /// The fine spheres of group `c` of link `l` at `pose`, grown by `pad`, against the shapes
+    /// `sub` its bound touches: the object of the first one hit.
+    #[inline(always)]
+    fn fine_hit(
+        &self,
+        l: &crate::robot::LinkGeom,
+        c: &crate::robot::Cluster,
+        pose: &Pose32,
+        pad: f32,
+        sub: &[u32],
+    ) -> Option<u32> {
+        let fine = &l.fine[c.start as usize..c.end as usize];
+        if fine.len() <= BATCH {
+            let batch = SphereBatch::place(pose, fine, pad);
+            return self.world.batch_hit_among(sub, &batch);
+        }
+        fine.iter()
+            .find_map(|s| self.world.hit_among(sub, place(pose, s), s[3] + pad))
     }
 
     /// For link `l` (at most `L` groups) at chain-link pose `pose`, every group's bound grown
@@ -971,18 +981,8 @@ impl Checker {
             if coarse {
                 return Some(self.world.object_of(sub[0]));
             }
-            let fine = &l.fine[c.start as usize..c.end as usize];
-            if fine.len() <= BATCH {
-                let batch = SphereBatch::place(pose, fine, pad);
-                if let Some(o) = self.world.batch_hit_among(&sub[..m], &batch) {
-                    return Some(o);
-                }
-                continue;
-            }
-            for s in fine {
-                if let Some(o) = self.world.hit_among(&sub[..m], place(pose, s), s[3] + pad) {
-                    return Some(o);
-                }
+            if let Some(o) = self.fine_hit(l, c, pose, pad, &sub[..m]) {
+                return Some(o);
             }
         }
         None
