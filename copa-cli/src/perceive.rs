@@ -300,6 +300,7 @@ pub fn run(args: &PerceiveArgs) -> Result<()> {
                 world_from_camera: frame.world_from_camera,
                 target: &m.mask,
                 up,
+                others: &[],
             })
             .map_err(bad)?;
         grasps.extend(found.into_iter().take(10).map(|g| (m.number, g)));

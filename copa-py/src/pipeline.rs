@@ -784,8 +784,11 @@ fn views_arg(others: &Bound<'_, PyAny>) -> PyResult<Vec<View>> {
 /// Task-oriented grasping (P0) on ``camera``'s view: the model chooses the object, then the
 /// part; grasps proposed on the object are kept inside the part and the best one is returned.
 /// ``arm``: the robot's pixels in ``camera``, left out (give the oracle the same mask).
+/// ``others``: further calibrated cameras of the same moment (``copa.CameraFrame``); the
+/// proposed grasps' fingers and palm must miss their points too (what ``camera`` cannot see
+/// behind the object).
 #[pyfunction]
-#[pyo3(signature = (vlm, instruction, camera, settings, *, arm = None))]
+#[pyo3(signature = (vlm, instruction, camera, settings, *, arm = None, others = None))]
 fn grasp(
     py: Python<'_>,
     vlm: &PyVlm,
@@ -793,15 +796,18 @@ fn grasp(
     camera: &PyCameraFrame,
     settings: &PyPipelineSettings,
     arm: Option<&Bound<'_, PyAny>>,
+    others: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<PyGrasp> {
     let view = view_of(camera, arm)?;
+    let others = others.map(views_arg).transpose()?.unwrap_or_default();
+    let seen = view.clone().with_others(others);
     let (outcome, trace) = py
         .detach(|| {
             let mut trace = Trace::default();
             copa::task_oriented_grasp(
                 &vlm.client,
                 instruction,
-                &view,
+                &seen,
                 &settings.settings.grasp,
                 &mut trace,
             )

@@ -414,9 +414,16 @@ class RunResult:
     plan_json: str
 
 def grasp(
-    vlm: Vlm, instruction: str, camera: CameraFrame, settings: PipelineSettings, *, arm: Mask | None = None
+    vlm: Vlm,
+    instruction: str,
+    camera: CameraFrame,
+    settings: PipelineSettings,
+    *,
+    arm: Mask | None = None,
+    others: list[CameraFrame] | None = None,
 ) -> Grasp:
-    """Task-oriented grasping on ``camera``'s view, the robot's pixels ``arm`` left out (raises
+    """Task-oriented grasping on ``camera``'s view, the robot's pixels ``arm`` left out; the
+    grippers of the proposals must miss the points of the ``others`` cameras too (raises
     PipelineError with the stage)."""
 
 def motion(

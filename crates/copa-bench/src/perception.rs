@@ -113,6 +113,7 @@ pub fn run(args: &[String]) -> Result<()> {
                 world_from_camera: frame.world_from_camera,
                 target: &target,
                 up,
+                others: &[],
             })?;
             s3.push(ms(t));
             last = Some((scene, grasps, up));
@@ -126,6 +127,7 @@ pub fn run(args: &[String]) -> Result<()> {
             world_from_camera: frame.world_from_camera,
             target: &truth,
             up,
+            others: &[],
         };
         let mut frame_valid = 0;
         for g in grasps.iter().take(10) {

@@ -152,6 +152,21 @@ pub struct GraspInput<'a> {
     pub target: &'a Mask,
     /// Unit "up" of the table (the world z axis, or the table plane's normal).
     pub up: Vector3<f64>,
+    /// Further calibrated cameras of the same moment. The gripper's boxes must be free of their
+    /// points too: what one camera cannot see behind an object (the posts behind a drawer's
+    /// handle, the far side of a box), another may. The target is the first view's only.
+    pub others: &'a [OtherView<'a>],
+}
+
+/// Another camera of the scene a grasp is checked against (see [`GraspInput::others`]).
+#[derive(Debug, Clone, Copy)]
+pub struct OtherView<'a> {
+    /// The organised world-frame cloud of the view.
+    pub cloud: &'a OrganizedCloud,
+    /// The camera of the view.
+    pub camera: &'a PinholeCamera,
+    /// The camera's pose in the world.
+    pub world_from_camera: Isometry3<f64>,
 }
 
 /// Anything that proposes grasps: the antipodal sampler, imported GraspNet results, a learned model.
@@ -260,48 +275,80 @@ impl View<'_> {
 
 fn view<'a>(input: &GraspInput<'a>) -> Result<View<'a>, PerceptionError> {
     let (w, h) = (input.cloud.width(), input.cloud.height());
-    if (input.target.width(), input.target.height()) != (w, h)
-        || (input.camera.width as usize, input.camera.height as usize) != (w, h)
-    {
+    if (input.target.width(), input.target.height()) != (w, h) {
         return Err(PerceptionError::Size {
-            what: "grasp input (target mask, camera) vs cloud".into(),
+            what: "grasp input (target mask) vs cloud".into(),
             expected: format!("{w}x{h}"),
-            got: format!(
-                "mask {}x{}, camera {}x{}",
-                input.target.width(),
-                input.target.height(),
-                input.camera.width,
-                input.camera.height
-            ),
+            got: format!("mask {}x{}", input.target.width(), input.target.height()),
+        });
+    }
+    view_of(
+        input.cloud,
+        input.camera,
+        input.world_from_camera,
+        "grasp input",
+    )
+}
+
+/// The other cameras of `input` as views, in order.
+fn other_views<'a>(input: &GraspInput<'a>) -> Result<Vec<View<'a>>, PerceptionError> {
+    input
+        .others
+        .iter()
+        .enumerate()
+        .map(|(k, o)| {
+            view_of(
+                o.cloud,
+                o.camera,
+                o.world_from_camera,
+                &format!("grasp input, other camera {k}"),
+            )
+        })
+        .collect()
+}
+
+fn view_of<'a>(
+    cloud: &'a OrganizedCloud,
+    camera: &'a PinholeCamera,
+    world_from_camera: Isometry3<f64>,
+    what: &str,
+) -> Result<View<'a>, PerceptionError> {
+    let (w, h) = (cloud.width(), cloud.height());
+    if (camera.width as usize, camera.height as usize) != (w, h) {
+        return Err(PerceptionError::Size {
+            what: format!("{what} (camera vs cloud)"),
+            expected: format!("{w}x{h}"),
+            got: format!("camera {}x{}", camera.width, camera.height),
         });
     }
     if w == 0 || h == 0 {
         return Err(PerceptionError::Size {
-            what: "cloud".into(),
+            what: format!("{what} (cloud)"),
             expected: "at least 1x1".into(),
             got: format!("{w}x{h}"),
         });
     }
     Ok(View {
-        cloud: input.cloud,
-        camera: input.camera,
-        camera_from_world: input.world_from_camera.inverse(),
+        cloud,
+        camera,
+        camera_from_world: world_from_camera.inverse(),
     })
 }
 
 /// Checks a grasp against every point of the cloud (no subsampling): points inside the gripper's
-/// boxes, and points inside the closing region.
+/// boxes (the other cameras' too), and points inside the closing region.
 pub fn check_grasp(
     grasp: &Grasp,
     hand: &PandaHand,
     input: &GraspInput<'_>,
 ) -> Result<GraspCheck, PerceptionError> {
     let view = view(input)?;
+    let others = other_views(input)?;
     let mut collisions = 0;
     for b in hand.collision_boxes(grasp.width) {
-        collisions += view
-            .count(&grasp.world_from_hand, &b, 1, usize::MAX, None)
-            .0;
+        for v in std::iter::once(&view).chain(&others) {
+            collisions += v.count(&grasp.world_from_hand, &b, 1, usize::MAX, None).0;
+        }
     }
     let (between, target_between) = view.count(
         &grasp.world_from_hand,
@@ -510,7 +557,10 @@ impl GraspProposer for AntipodalSampler {
     fn propose(&self, input: &GraspInput<'_>) -> Result<Vec<Grasp>, PerceptionError> {
         let s = &self.settings;
         s.validate()?;
-        let view = view(input)?;
+        // The first view's, then the other cameras'.
+        let views: Vec<View<'_>> = std::iter::once(view(input)?)
+            .chain(other_views(input)?)
+            .collect();
         let up_len = input.up.norm();
         if !(up_len.is_finite() && up_len > 1e-9) {
             return Err(PerceptionError::InvalidParameter {
@@ -541,7 +591,7 @@ impl GraspProposer for AntipodalSampler {
             let Some(n) = normal_at(input.cloud, seed, &viewpoint) else {
                 continue;
             };
-            let local = self.local(input, seed, &view);
+            let local = self.local(input, seed, &views[0]);
             if local.pts.len() < 3 {
                 continue;
             }
@@ -581,7 +631,7 @@ impl GraspProposer for AntipodalSampler {
                     let t = minor + da;
                     let hint = bx * t.cos() + by * t.sin();
                     let Some(rot) = frame(a, &hint) else { continue };
-                    if let Some(mut g) = self.try_pose(input, &view, &local, &p, &rot, &up) {
+                    if let Some(mut g) = self.try_pose(input, &views, &local, &p, &rot, &up) {
                         // Closing askew to the part squares it up between the fingers, turning
                         // it in the hand by the angle: such grasps rank below square ones.
                         g.score *= da.cos().powi(2);
@@ -614,7 +664,7 @@ impl AntipodalSampler {
     fn try_pose(
         &self,
         input: &GraspInput<'_>,
-        view: &View<'_>,
+        views: &[View<'_>],
         local: &Local,
         p: &Vector3<f64>,
         rot: &Rotation3<f64>,
@@ -660,13 +710,15 @@ impl AntipodalSampler {
         for depth in &s.depths {
             let tcp = p + rot * Vector3::new(0.0, yc, top + depth);
             let pose = Isometry3::from_parts(Translation3::from(tcp), q);
-            let fingers_free = boxes[..2]
-                .iter()
-                .all(|b| view.count(&pose, b, s.collision_stride, 1, None).0 == 0);
+            let fingers_free = boxes[..2].iter().all(|b| {
+                views
+                    .iter()
+                    .all(|v| v.count(&pose, b, s.collision_stride, 1, None).0 == 0)
+            });
             if !fingers_free {
                 continue;
             }
-            let (between, on_target) = view.count(
+            let (between, on_target) = views[0].count(
                 &pose,
                 &hand.closing_box(width),
                 s.collision_stride,
@@ -678,11 +730,11 @@ impl AntipodalSampler {
                 continue;
             }
             // The palm is large and far from the fingertips: checked last, on every other pixel.
-            if view
-                .count(&pose, &boxes[2], s.collision_stride.max(2), 1, None)
-                .0
-                > 0
-            {
+            if views.iter().any(|v| {
+                v.count(&pose, &boxes[2], s.collision_stride.max(2), 1, None)
+                    .0
+                    > 0
+            }) {
                 continue;
             }
             let _ = between;

@@ -86,6 +86,7 @@ fn objects_match_the_ground_truth_and_grasps_are_collision_free() {
                 world_from_camera: frame.world_from_camera,
                 target: &object.mask,
                 up: Vector3::z(),
+                others: &[],
             };
             let grasps = AntipodalSampler::default().propose(&input).expect("grasps");
             assert!(!grasps.is_empty(), "no grasp on the {what}");

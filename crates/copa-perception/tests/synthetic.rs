@@ -6,8 +6,8 @@ use copa_geom::mask::Mask;
 use copa_geom::synthetic::{Object, Rendering, Scene, Shape, look_at, render};
 use copa_perception::arm::{ArmModel, arm_mask, drop_arm_segments};
 use copa_perception::grasp::{
-    AntipodalSampler, FilterSettings, Grasp, GraspInput, GraspProposer, PandaHand, check_grasp,
-    decode_graspnet_npy, filter_by_mask,
+    AntipodalSampler, FilterSettings, Grasp, GraspInput, GraspProposer, OtherView, PandaHand,
+    check_grasp, decode_graspnet_npy, filter_by_mask,
 };
 use copa_perception::import::{
     counts_to_mask, decode_coco_rle, decode_label_image, decode_rle_string, encode_rle_string,
@@ -39,6 +39,7 @@ impl Fixture {
             world_from_camera: self.pose,
             target,
             up: Vector3::z(),
+            others: &[],
         }
     }
 
@@ -317,6 +318,94 @@ fn grasps_on_a_bar(half: [f64; 3], yaw: f64) -> (Vec<Grasp>, Vector3<f64>) {
         .propose(&f.grasp_input(&target))
         .expect("grasps");
     (grasps, Vector3::new(yaw.cos(), yaw.sin(), 0.0))
+}
+
+#[test]
+fn grasps_miss_what_only_another_camera_sees() {
+    // A bar on the table, and behind its left half (+y, x < 0) a wall the first camera is not
+    // given: the second camera's rendering holds only the wall, as a second camera sees the
+    // posts behind a drawer's handle that the first one cannot.
+    let bar = cuboid(
+        2,
+        [0.0, 0.0, 0.025],
+        [0.06, 0.011, 0.025],
+        0.0,
+        [200, 160, 40],
+    );
+    let first = fixture(&Scene {
+        objects: vec![table(), bar],
+    });
+    let wall = cuboid(
+        3,
+        [-0.04, 0.026, 0.03],
+        [0.04, 0.006, 0.03],
+        0.0,
+        [60, 60, 200],
+    );
+    let camera = PinholeCamera::new(320, 240, 300.0, 300.0, 159.5, 119.5).expect("camera");
+    let pose = look_at(
+        &Point3::new(0.0, 0.35, 0.55),
+        &Point3::new(0.0, 0.0, 0.0),
+        &Vector3::z(),
+    );
+    let r = render(
+        &Scene {
+            objects: vec![wall],
+        },
+        &camera,
+        &pose,
+    );
+    let cloud = OrganizedCloud::from_depth(&r.depth, &camera, &pose).expect("cloud");
+    let other = [OtherView {
+        cloud: &cloud,
+        camera: &camera,
+        world_from_camera: pose,
+    }];
+    let target = first.r.mask(2);
+    let alone = first.grasp_input(&target);
+    let both = GraspInput {
+        others: &other,
+        ..alone
+    };
+    let hand = PandaHand::default();
+    let hits = |grasps: &[Grasp]| {
+        grasps
+            .iter()
+            .filter(|g| check_grasp(g, &hand, &both).expect("check").collisions > 0)
+            .count()
+    };
+    let sampler = AntipodalSampler::default();
+    let blind = sampler.propose(&alone).expect("grasps");
+    let seeing = sampler.propose(&both).expect("grasps");
+    // Without the second camera, fingers closing across the bar go into the wall.
+    assert!(
+        hits(&blind) > 0,
+        "no proposal reaches the wall: the scene tests nothing"
+    );
+    assert_eq!(
+        hits(&seeing),
+        0,
+        "a proposal's gripper is in the wall the second camera sees"
+    );
+    // The right half, free behind, keeps its grasps.
+    assert!(
+        seeing.iter().any(|g| g.centre().x > 0.01),
+        "no grasp is left on the bar's free half"
+    );
+    // A second camera of another size than its cloud is an error that names it.
+    let small = PinholeCamera::new(160, 120, 150.0, 150.0, 79.5, 59.5).expect("camera");
+    let bad = [OtherView {
+        cloud: &cloud,
+        camera: &small,
+        world_from_camera: pose,
+    }];
+    let err = sampler
+        .propose(&GraspInput {
+            others: &bad,
+            ..alone
+        })
+        .expect_err("mismatched camera");
+    assert!(err.to_string().contains("other camera 0"), "{err}");
 }
 
 #[test]

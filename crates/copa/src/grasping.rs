@@ -8,7 +8,7 @@ use std::time::Instant;
 use copa_geom::mask::Mask;
 use copa_perception::grasp::{
     AntipodalSampler, AntipodalSettings, FilterSettings, Grasp, GraspInput, GraspProposer,
-    filter_by_mask,
+    OtherView, filter_by_mask,
 };
 use copa_perception::segment::{ObjectSettings, PartSettings, Table};
 use copa_perception::som::SomSettings;
@@ -264,6 +264,16 @@ pub fn task_oriented_grasp<V: Vlm>(
     let sampler = AntipodalSampler::new(settings.sampler.clone())
         .map_err(|e| PipelineError::component(Stage::GraspProposal, e))?;
     let up = table_up(objects.scene.table.as_ref());
+    // The other cameras see what this one cannot behind the object; the fingers must miss it.
+    let others: Vec<OtherView<'_>> = view
+        .others
+        .iter()
+        .map(|o| OtherView {
+            cloud: &o.cloud,
+            camera: &o.camera,
+            world_from_camera: o.world_from_camera,
+        })
+        .collect();
     let propose_on = |target: &Mask| {
         sampler
             .propose(&GraspInput {
@@ -272,6 +282,7 @@ pub fn task_oriented_grasp<V: Vlm>(
                 world_from_camera: view.world_from_camera,
                 target,
                 up,
+                others: &others,
             })
             .map_err(|e| PipelineError::component(Stage::GraspProposal, e))
     };

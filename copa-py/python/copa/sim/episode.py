@@ -250,7 +250,7 @@ def run_episode(
         vlm0 = vlm
         outcome.timings["observe"] = time.perf_counter() - t
         t = time.perf_counter()
-        grasp = _call("grasp", copa.grasp, vlm, instruction, cam0, settings)
+        grasp = _call("grasp", copa.grasp, vlm, instruction, cam0, settings, others=others)
         outcome.timings["grasp"] = time.perf_counter() - t
         t = time.perf_counter()
         plan = _call(
