@@ -226,14 +226,16 @@ def _finger_geoms(link: str, side: float) -> list[str]:
     """A finger: an outer plate and an inner friction pad, in the finger's frame.
 
     The pads' inner faces meet at y = 0 when the finger joint is 0; they span the last 2.2 cm
-    before the fingertip (the TCP is 4.5 cm past the finger joint origin).
+    before the fingertip (the TCP is 4.5 cm past the finger joint origin). Pad and plate are
+    1.2 cm thick together and 2 cm wide, Franka's published finger dimensions (the ones copa's
+    grasp proposals assume), so a finger fits where the proposals say it does.
     """
     s = side
     return [
-        f'<geom name="{ROBOT_PREFIX}{link}/plate" type="box" size="0.010 0.006 0.024" '
-        f'pos="0 {s * 0.014:.4f} 0.022" rgba="0.85 0.85 0.85 1" class="robot"/>',
-        f'<geom name="{ROBOT_PREFIX}{link}/pad" type="box" size="0.009 0.004 0.012" '
-        f'pos="0 {s * 0.004:.4f} 0.034" rgba="0.2 0.2 0.2 1" class="pad"/>',
+        f'<geom name="{ROBOT_PREFIX}{link}/plate" type="box" size="0.010 0.004 0.024" '
+        f'pos="0 {s * 0.008:.4f} 0.022" rgba="0.85 0.85 0.85 1" class="robot"/>',
+        f'<geom name="{ROBOT_PREFIX}{link}/pad" type="box" size="0.009 0.002 0.012" '
+        f'pos="0 {s * 0.002:.4f} 0.034" rgba="0.2 0.2 0.2 1" class="pad"/>',
     ]
 
 
