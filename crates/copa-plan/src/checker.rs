@@ -1662,37 +1662,44 @@ impl Checker {
             // The shapes each link can reach anywhere on the motion, from its middle.
             lerp(q, 0.5);
             self.poses_in(q, chain, poses, |p| self.near_shapes(p, pads, near));
-            // First intervals: the fewest (a power of two) in which no part grows by more than
-            // FIRST_GROWTH, in bisection order (the middle one first); then intervals are
-            // halved, breadth first, each with the parts not yet proven free over it.
-            let first = ((pads.max / FIRST_GROWTH).ceil().max(1.0) as usize)
-                .next_power_of_two()
-                .min(MAX_FIRST);
-            let bits = first.trailing_zeros();
+            // First intervals: the fewest (an odd number) in which no part grows by more than
+            // FIRST_GROWTH; then intervals are halved, breadth first, each with the parts not
+            // yet proven free over it. With an odd count the middle interval is centred on the
+            // motion's middle, whose poses are at hand: it goes first, then the others in
+            // bisection order over the next power of two (positions past the last one skipped).
+            let first = ((pads.max / FIRST_GROWTH).ceil().max(1.0) as usize).min(MAX_FIRST) | 1;
             halves.clear();
-            for i in 0..first {
-                let k = if bits == 0 {
-                    0
-                } else {
-                    ((i.reverse_bits() >> (usize::BITS - bits)) + first / 2) % first
-                };
-                let n = first as f64;
-                halves.push((k as f64 / n, (k + 1) as f64 / n, all, 0));
+            let n = first as f64;
+            let mid = first / 2;
+            halves.push((mid as f64 / n, (mid + 1) as f64 / n, all, 0));
+            let size = first.next_power_of_two();
+            let bits = size.trailing_zeros();
+            for i in (0..size).filter(|_| bits > 0) {
+                let k = ((i.reverse_bits() >> (usize::BITS - bits)) + size / 2) % size;
+                if k < first && k != mid {
+                    halves.push((k as f64 / n, (k + 1) as f64 / n, all, 0));
+                }
             }
             // An interval's halves look only at the shapes its links' grown bounds touched.
             let nl = self.robot.links.len();
             fresh.clear();
             fresh.resize(nl, Near::EMPTY);
             let mut head = 0;
+            let links = self.robot.chain().link_names().len();
             while let Some(&(t0, t1, on, set)) = halves.get(head) {
                 head += 1;
                 let tm = 0.5 * (t0 + t1);
-                let w = (t1 - t0) as f32;
-                lerp(q, tm);
+                let w = width(t0, t1);
                 let lists = &near[set as usize * nl..(set as usize + 1) * nl];
-                let outcome = self.poses_in(q, chain, poses, |p| {
-                    self.prove_parts(p, pads, w, on, lists, fresh)
-                });
+                let outcome = if head == 1 && poses.len() >= links {
+                    // The middle interval: `poses` still holds the motion's middle.
+                    self.prove_parts(&poses[..links], pads, w, on, lists, fresh)
+                } else {
+                    lerp(q, tm);
+                    self.poses_in(q, chain, poses, |p| {
+                        self.prove_parts(p, pads, w, on, lists, fresh)
+                    })
+                };
                 match outcome {
                     None => return false,
                     Some(left) if left.links == 0 && left.pairs == 0 => {}
@@ -2154,6 +2161,15 @@ impl Checker {
         }
         true
     }
+}
+
+/// The width `t1 - t0` of an interval as an f32 that is not smaller (so the growth it gives
+/// covers the interval even where the width has no exact f32 form).
+#[inline(always)]
+fn width(t0: f64, t1: f64) -> f32 {
+    let d = t1 - t0;
+    let w = d as f32;
+    if f64::from(w) < d { w.next_up() } else { w }
 }
 
 /// Euclidean joint-space distance.

@@ -42,7 +42,8 @@
 //! worth of that bound (for a link near an obstacle the bound is tightened with its actual
 //! distances from the joint axes at the middle; for self pairs only the joints between the two
 //! links count). A free grown test proves the whole interval free. The first intervals are the
-//! fewest equal ones (a power of two) in which no part grows by more than 20 cm, visited in
+//! fewest equal ones (an odd number, so that the middle one is centred on the motion's
+//! middle, which is tested first) in which no part grows by more than 20 cm, visited in
 //! bisection order; intervals are halved, breadth first, and each part (a link against the
 //! world, or a self pair) is dropped from the halves of an interval over which it is proven
 //! free, so a
