@@ -286,13 +286,16 @@ impl Parts {
 const COARSE_ABOVE: f32 = 0.03;
 
 /// Moving joints whose world axes [`Checker::axes_at`] keeps.
-const AXES_AT: usize = 16;
+const AXES_AT: usize = 8;
 
 /// World directions and origins of the moving path joints at one configuration.
 #[derive(Debug, Clone, Copy)]
 struct AxesAt {
-    dir: [[f32; 3]; AXES_AT],
-    origin: [[f32; 3]; AXES_AT],
+    /// Per coordinate, the directions lane by lane (joint `k` in lane `k`; 0 for joints that
+    /// are not revolute).
+    dir: [[f32; AXES_AT]; 3],
+    /// Per coordinate, the origins lane by lane.
+    origin: [[f32; AXES_AT]; 3],
 }
 
 /// A revolute joint's unit axis and origin in the world frame, given its child's pose.
@@ -2048,12 +2051,15 @@ impl Checker {
     #[inline]
     fn axes_at(&self, poses: &[Pose32]) -> AxesAt {
         let mut out = AxesAt {
-            dir: [[0.0; 3]; AXES_AT],
-            origin: [[0.0; 3]; AXES_AT],
+            dir: [[0.0; AXES_AT]; 3],
+            origin: [[0.0; AXES_AT]; 3],
         };
         for (k, j) in self.axes.iter().enumerate().take(AXES_AT) {
             if j.revolute {
-                (out.dir[k], out.origin[k]) = axis_in_world(&poses[j.path + 1], j);
+                let (d, o) = axis_in_world(&poses[j.path + 1], j);
+                for a in 0..3 {
+                    (out.dir[a][k], out.origin[a][k]) = (d[a], o[a]);
+                }
             }
         }
         out
@@ -2074,6 +2080,20 @@ impl Checker {
         let c = place(&poses[l.chain_link], &l.bound);
         let na = self.axes.len();
         let (share, tail) = (&pads.share[i * na..], &pads.tail[i * na..]);
+        // The bound centre's distance from every kept axis at once, lane by lane (the same
+        // arithmetic as one axis at a time).
+        let axis_dist = |a: [f32; 3], o: [f32; 3]| {
+            let v = [c[0] - o[0], c[1] - o[1], c[2] - o[2]];
+            let along = v[0] * a[0] + v[1] * a[1] + v[2] * a[2];
+            (v[0] * v[0] + v[1] * v[1] + v[2] * v[2] - along * along)
+                .max(0.0)
+                .sqrt()
+        };
+        let mut dist = [0.0f32; AXES_AT];
+        for (k, d) in dist.iter_mut().enumerate() {
+            let (a, o) = (&ax.dir, &ax.origin);
+            *d = axis_dist([a[0][k], a[1][k], a[2][k]], [o[0][k], o[1][k], o[2][k]]);
+        }
         let mut sum = 0.0f32;
         for (k, j) in self.axes.iter().enumerate() {
             if j.path >= l.chain_link {
@@ -2084,15 +2104,14 @@ impl Checker {
                 continue;
             }
             let here = if j.revolute {
-                let (a, o) = if k < AXES_AT {
-                    (ax.dir[k], ax.origin[k])
-                } else {
-                    axis_in_world(&poses[j.path + 1], j)
+                let d = match dist.get(k) {
+                    Some(&d) => d,
+                    None => {
+                        let (a, o) = axis_in_world(&poses[j.path + 1], j);
+                        axis_dist(a, o)
+                    }
                 };
-                let v = [c[0] - o[0], c[1] - o[1], c[2] - o[2]];
-                let along = v[0] * a[0] + v[1] * a[1] + v[2] * a[2];
-                let d2 = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2] - along * along).max(0.0);
-                e * (d2.sqrt() * (1.0 + 1e-5) + 1e-6 + l.spread + w * tail[k])
+                e * (d * (1.0 + 1e-5) + 1e-6 + l.spread + w * tail[k])
             } else {
                 e
             };
