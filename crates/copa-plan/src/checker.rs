@@ -364,6 +364,8 @@ pub struct Checker {
     kin: Option<Kin>,
     /// Per geometry link, the radius of its bounding sphere.
     bound_r: Vec<f32>,
+    /// Bit `i` for each of the first 64 geometry links that moves with the chain's joints.
+    moving: u64,
 }
 
 /// Geometry links whose bound centres [`Checker::bound_centres`] keeps.
@@ -413,6 +415,7 @@ impl Checker {
             axes: Vec::new(),
             kin: None,
             bound_r: Vec::new(),
+            moving: 0,
         };
         me.kin = Kin::new(me.robot.robot(), me.robot.chain());
         me.refresh();
@@ -630,6 +633,13 @@ impl Checker {
                     })
             })
             .collect();
+        self.moving = self
+            .is_static
+            .iter()
+            .take(64)
+            .enumerate()
+            .filter(|(_, s)| !**s)
+            .fold(0, |m, (i, _)| m | 1 << i);
         // Self pairs: copa-robot's list (SRDF and adjacency), minus allowed pairs, minus pairs
         // that never move relative to each other.
         let mut pairs = Vec::new();
@@ -1812,7 +1822,8 @@ impl Checker {
         }
     }
 
-    /// Tests the parts `on` (at most 64 links and 64 pairs, no attached objects) at the middle
+    /// Tests the parts `on` (at most 64 links and 64 pairs, no attached objects; the bits of
+    /// parts beyond them are ignored) at the middle
     /// of an interval of width `w` whose poses are `poses`: `None` when one of them is in
     /// collision there, else the parts not proven free over the whole interval (their spheres,
     /// grown by how far they move within it, touch something).
@@ -1830,10 +1841,12 @@ impl Checker {
         let ax = std::cell::OnceCell::new();
         let ax = || ax.get_or_init(|| self.axes_at(poses));
         let mut left = Parts { links: 0, pairs: 0 };
-        for (i, l) in self.robot.links.iter().enumerate() {
-            if self.is_static[i] || !on.link(i) {
-                continue;
-            }
+        // The moving links of `on`, in order.
+        let mut todo = on.links & self.moving;
+        while todo != 0 {
+            let i = todo.trailing_zeros() as usize;
+            todo &= todo - 1;
+            let l = &self.robot.links[i];
             let pose = &poses[l.chain_link];
             let loose = pads.link.get(i).map_or(f32::INFINITY, |p| p * w);
             let list = near.get(i).and_then(Near::list);
@@ -1873,11 +1886,18 @@ impl Checker {
                 left.links |= 1 << i;
             }
         }
-        let centres = self.bound_centres(poses);
-        for (k, &(i, j)) in self.self_pairs.iter().enumerate() {
-            if !on.pair(k) {
-                continue;
-            }
+        // The self pairs of `on`, in order (the bound centres only when there are some).
+        let np = self.self_pairs.len();
+        let mut todo = on.pairs & if np >= 64 { u64::MAX } else { (1u64 << np) - 1 };
+        let centres = if todo == 0 {
+            [[0.0; 3]; BOUNDS]
+        } else {
+            self.bound_centres(poses)
+        };
+        while todo != 0 {
+            let k = todo.trailing_zeros() as usize;
+            todo &= todo - 1;
+            let (i, j) = self.self_pairs[k];
             let (i, j) = (i as usize, j as usize);
             let loose = pads.pair.get(k).map_or(f32::INFINITY, |p| p * w);
             if self.bounds_apart(&centres, i, j, loose) {
