@@ -1877,8 +1877,11 @@ impl Checker {
                 if let Some(slot) = fresh.get_mut(i) {
                     *slot = keep;
                 }
+                // Ungrown, among the shapes the grown bound touched (a superset of those the
+                // ungrown bound touches) when they were few enough to keep.
+                let among = keep.list().or(list);
                 if self
-                    .link_world_upto(i, pose, 0.0, || 0.0, f32::INFINITY, list, None)
+                    .link_world_upto(i, pose, 0.0, || 0.0, f32::INFINITY, among, None)
                     .is_some()
                 {
                     return None;
