@@ -155,6 +155,11 @@ def test_split_path_with_the_oracle(camera: copa.CameraFrame, parts, tmp_path: P
     assert transcript.is_file()
     replayed = copa.grasp(copa.Vlm.open(f"replay:{transcript}"), INSTRUCTION, camera, settings)
     np.testing.assert_allclose(replayed.world_from_hand, g.world_from_hand, atol=1e-12)
+    # A second camera that sees what the first sees rules out no grasp the first allowed.
+    again = copa.grasp(copa.Vlm.open(f"replay:{transcript}"), INSTRUCTION, camera, settings, others=[camera])
+    np.testing.assert_allclose(again.world_from_hand, g.world_from_hand, atol=1e-12)
+    with pytest.raises(copa.PipelineError, match="others"):
+        copa.grasp(copa.Vlm.open(f"replay:{transcript}"), INSTRUCTION, camera, settings, others=[1])
 
 
 def test_the_oracle_with_an_unknown_part_fails_at_the_object_question(camera, parts) -> None:

@@ -35,11 +35,12 @@ def _skip_without_pipeline(name: str) -> None:
 
 
 #: Tasks whose first variation must succeed: the nail driven 5 mm, the book lifted off the
-#: scissors and set down aside, the button pressed with the stick, the kettle tilted over the cup
-#: until three of its balls are in it, the eraser dropped into the open drawer, the glasses set on
+#: scissors and set down aside, the button pressed with the stick, the drawer pulled open by its
+#: handle (the hand landed on the handle while the simulated fingers were thicker than Franka's),
+#: the kettle tilted over the cup until three of its balls are in it, the eraser dropped into the open drawer, the glasses set on
 #: the shelf, the spoon's bowl in the cup, the nuts swept; checked on the physics state after both
 #: trajectories were executed (seeded, so repeatable).
-MUST_SUCCEED = {"hammer", "scissors", "button", "pour", "eraser", "glasses", "spoon", "sweep"}
+MUST_SUCCEED = {"hammer", "scissors", "button", "drawer", "pour", "eraser", "glasses", "spoon", "sweep"}
 
 
 @pytest.mark.parametrize("task", list(TASKS))
