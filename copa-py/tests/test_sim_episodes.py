@@ -65,6 +65,15 @@ def test_a_drawer_is_pulled_by_its_handle_without_a_lift():
     assert o.success, f"drawer: {o.stage}: {o.message}"
 
 
+def test_a_handle_with_few_grasps_from_its_object_gets_its_own_proposals():
+    _skip_without_pipeline("test_a_handle_with_few_grasps_from_its_object_gets_its_own_proposals")
+    # Variation 7's handle keeps only two of the cabinet's proposals (both on the cabinet's top
+    # edge, out of reach), fewer than the part filter asks for: the handle is proposed on by
+    # itself, and its grasp opens the drawer.
+    o = run_episode("drawer", 7, "copa")
+    assert o.success, f"drawer: {o.stage}: {o.message}"
+
+
 def test_an_episode_grounded_on_the_view_after_the_grasp_succeeds():
     _skip_without_pipeline("test_an_episode_grounded_on_the_view_after_the_grasp_succeeds")
     # The book's motion grounded on O1 (the hand's measured pose) rather than on O0.

@@ -1,7 +1,8 @@
 //! Task-oriented grasping, `P0 = f(instruction, O0)`: the VLM picks the object on a Set-of-Mark
 //! image of the view, then the part on a marked crop of that object; grasps proposed on the
 //! object are kept when their centre falls inside the part (the mask dilated when fewer than five
-//! survive; proposed on the part itself when none does), and the best one is the grasp pose P0.
+//! survive; proposed on the part itself too when fewer than five survive even then), and the best
+//! one is the grasp pose P0.
 
 use std::time::Instant;
 
@@ -297,10 +298,11 @@ pub fn task_oriented_grasp<V: Vlm>(
         )
     };
     let mut selection = filter(&candidates);
-    if selection.best.is_none() && part_mask.count() > 0 {
-        // A small part of a large object (a drawer's handle) may get no seed point of the
-        // object's samples, or only grasps that close across more than the part: propose on the
-        // part itself (what lies around it is still checked for collisions).
+    if selection.kept.len() < settings.filter.min_survivors && part_mask.count() > 0 {
+        // A small part of a large object (a drawer's handle) may get few seed points of the
+        // object's samples, or only grasps that close across more than the part, so that even
+        // the dilated part keeps fewer than the filter asks for: propose on the part itself too
+        // (what lies around it is still checked for collisions).
         let mut on_part = propose_on(&part_mask)?;
         if !on_part.is_empty() {
             candidates.append(&mut on_part);
