@@ -4,6 +4,7 @@ and the eval command's table and JSON."""
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 
@@ -72,6 +73,17 @@ def test_a_handle_with_few_grasps_from_its_object_gets_its_own_proposals():
     # itself, and its grasp opens the drawer.
     o = run_episode("drawer", 7, "copa")
     assert o.success, f"drawer: {o.stage}: {o.message}"
+
+
+def test_a_kettle_turned_far_in_the_hand_is_measured_and_still_pours():
+    _skip_without_pipeline("test_a_kettle_turned_far_in_the_hand_is_measured_and_still_pours")
+    # Variation 9's kettle turns by about 33 degrees in the fingers as it is lifted: the measured
+    # hold is trusted (up to 40 degrees) and corrects the motion, so the balls still land in the
+    # cup (taken as rigid, the kettle poured beside it).
+    o = run_episode("pour", 9, "copa")
+    assert o.hold is not None and "turn" in o.hold, o.hold
+    assert math.degrees(o.hold["turn"]) > 25.0, o.hold
+    assert o.success, f"pour: {o.stage}: {o.message}"
 
 
 def test_an_episode_grounded_on_the_view_after_the_grasp_succeeds():

@@ -373,7 +373,7 @@ def measure_hold(
     ``hand``, the object in the hand). Raises PipelineError (stage modelling) when untrusted:
     fewer than ``min_fraction`` of the points paired (default 0.25), a root mean square distance
     over ``max_rms`` m (default 0.0012, for noise-free depth: raise it for a real sensor), or a
-    move over ``max_shift`` m (0.05) or ``max_turn`` rad (25 degrees)."""
+    move over ``max_shift`` m (0.05) or ``max_turn`` rad (40 degrees)."""
 
 class Execution:
     """A checked joint trajectory through named configurations."""

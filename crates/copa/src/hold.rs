@@ -31,7 +31,8 @@ pub struct HoldSettings {
     pub above_table: f64,
     /// A measured move in the hand larger than this is not trusted (metres).
     pub max_shift: f64,
-    /// A measured turn in the hand larger than this is not trusted (radians).
+    /// A measured turn in the hand larger than this is not trusted (radians). A kettle held by a
+    /// tab at its rim can really turn by 30 degrees and more as it is lifted.
     pub max_turn: f64,
     /// The fewest of the object's points the registration must pair at the end.
     pub min_fraction: f64,
@@ -54,7 +55,7 @@ impl Default for HoldSettings {
             margin: 0.05,
             above_table: 0.008,
             max_shift: 0.05,
-            max_turn: 25f64.to_radians(),
+            max_turn: 40f64.to_radians(),
             min_fraction: 0.25,
             max_rms: 0.0012,
             min_points: 30,
