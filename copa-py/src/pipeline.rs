@@ -798,22 +798,24 @@ fn grasp(
     arm: Option<&Bound<'_, PyAny>>,
     others: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<PyGrasp> {
-    let view = view_of(camera, arm)?;
     let others = others.map(views_arg).transpose()?.unwrap_or_default();
-    let seen = view.clone().with_others(others);
+    let mut view = view_of(camera, arm)?.with_others(others);
     let (outcome, trace) = py
         .detach(|| {
             let mut trace = Trace::default();
             copa::task_oriented_grasp(
                 &vlm.client,
                 instruction,
-                &seen,
+                &view,
                 &settings.settings.grasp,
                 &mut trace,
             )
             .map(|g| (g, trace))
         })
         .map_err(|e| pipeline_error(&e))?;
+    // The grasp keeps its own camera's view: the later stages take their other cameras as
+    // arguments of their own.
+    view.others.clear();
     Ok(PyGrasp {
         outcome,
         view: Arc::new(view),
