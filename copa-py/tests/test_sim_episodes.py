@@ -86,6 +86,15 @@ def test_a_kettle_turned_far_in_the_hand_is_measured_and_still_pours():
     assert o.success, f"pour: {o.stage}: {o.message}"
 
 
+def test_glasses_gripped_across_frame_and_lens_stay_in_the_fingers():
+    _skip_without_pipeline("test_glasses_gripped_across_frame_and_lens_stay_in_the_fingers")
+    # Variation 3 is gripped 4 cm from the middle, across the frame and a lens. The lens sits
+    # against the frame, so the far pad presses both as one; while the lens floated 2 mm behind
+    # the frame, the pad slid off its edge on the way and the glasses fell beside the shelf.
+    o = run_episode("glasses", 3, "copa")
+    assert o.success, f"glasses: {o.stage}: {o.message}"
+
+
 def test_an_episode_grounded_on_the_view_after_the_grasp_succeeds():
     _skip_without_pipeline("test_an_episode_grounded_on_the_view_after_the_grasp_succeeds")
     # The book's motion grounded on O1 (the hand's measured pose) rather than on O0.

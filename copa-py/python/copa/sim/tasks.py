@@ -589,13 +589,14 @@ def glasses(seed: int) -> Variation:
     gx, gy, yaw = rng.uniform(0.4, 0.47), rng.uniform(-0.22, -0.12), rng.uniform(-0.3, 0.3)
     sx, sy = rng.uniform(0.58, 0.64), rng.uniform(0.1, 0.18)
     frame = PALETTE[str(rng.choice(["dark", "red", "blue"]))]
+    # The lenses (4 mm thick) sit against the back of the frame, as in a real pair.
     gl = Body(
         "glasses",
         (gx, gy, 0.0),
         [
             _box("glasses_frame", (0.012, 0.06, 0.018), (0, 0, 0.018), frame, mass=0.03),
-            _box("glasses_lens", (0.004, 0.022, 0.016), (-0.016, -0.03, 0.018), "0.7 0.85 0.95 1", mass=0.005),
-            _box("glasses_lens", (0.004, 0.022, 0.016), (-0.016, 0.03, 0.018), "0.7 0.85 0.95 1", mass=0.005),
+            _box("glasses_lens", (0.002, 0.022, 0.016), (-0.014, -0.03, 0.018), "0.7 0.85 0.95 1", mass=0.005),
+            _box("glasses_lens", (0.002, 0.022, 0.016), (-0.014, 0.03, 0.018), "0.7 0.85 0.95 1", mass=0.005),
         ],
         yaw=yaw,
     )
