@@ -452,8 +452,9 @@ impl PyMotion {
     }
 
     /// The task elements: dicts with ``name`` (``Vector 1``), ``kind`` (``vector`` /
-    /// ``surface``), ``point`` (a vector's tail, a surface's centre), ``direction`` (unit),
-    /// ``object``, ``part`` and ``grasped``.
+    /// ``surface``), ``point`` (what ``Point N`` constrains: a vector's tip, a surface's centre),
+    /// ``direction`` (unit), ``object``, ``part`` and ``grasped``; a vector also has ``tail`` and
+    /// ``tip``.
     #[getter]
     fn elements<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let out = PyList::empty(py);
@@ -472,7 +473,9 @@ impl PyMotion {
                     ..
                 } => {
                     d.set_item("kind", "vector")?;
-                    d.set_item("point", [tail.x, tail.y, tail.z])?;
+                    // The element's point (what "Point N" constrains) is the tip.
+                    d.set_item("point", [tip.x, tip.y, tip.z])?;
+                    d.set_item("tail", [tail.x, tail.y, tail.z])?;
                     d.set_item("tip", [tip.x, tip.y, tip.z])?;
                     d.set_item("direction", [direction.x, direction.y, direction.z])?;
                 }

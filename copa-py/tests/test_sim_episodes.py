@@ -154,6 +154,12 @@ def test_the_held_object_is_measured_in_the_hand():
     try:
         grasp = plan.grasp or grasp
         motion = copa.motion(vlm, var.instruction, cam, grasp, settings, same_view=True)
+        # The handle is a vector: its point is its tip, and it points from tail to tip.
+        handle = [e for e in motion.elements if e["kind"] == "vector"]
+        assert handle and handle[0]["grasped"], motion.elements
+        tail, tip = np.asarray(handle[0]["tail"]), np.asarray(handle[0]["tip"])
+        np.testing.assert_allclose(handle[0]["point"], tip, atol=0)
+        np.testing.assert_allclose(handle[0]["direction"], (tip - tail) / np.linalg.norm(tip - tail), atol=1e-9)
         before = world.body_pose("spoon")
         ep.execute(world, plan)
         cam1, ids1 = ep.frame(world, "front")

@@ -332,7 +332,8 @@ class Motion:
     def loss(self) -> float | None: ...
     @property
     def elements(self) -> list[dict[str, Any]]:
-        """name, id, kind ("vector" | "surface"), point, direction, object, part, grasped."""
+        """name, id, kind ("vector" | "surface"), point, direction, object, part, grasped; a vector
+        also has tail and tip, and its point is the tip (what ``Point N`` constrains)."""
     def held_moved(self, in_hand: Pose) -> Motion:
         """The hand poses for an object held ``in_hand`` away from where the grasp put it."""
     def write_images(self, dir: str | Path) -> None: ...
