@@ -701,7 +701,8 @@ fn one_after_the_other(mut a: Execution, b: Execution) -> Execution {
 
 /// `motion` (P1..PN and its alternatives, solved for a grasp whose hand pose was `old`) for
 /// the same object motion held by another grasp of the same object at `new` (both at the grasp,
-/// world frame): each hand pose `T` becomes `T * old^-1 * new`.
+/// world frame): P1 `T` becomes `T * old^-1 * new` and the follow-up actions are applied again
+/// from it (see [`MotionOutcome::held_moved`]).
 #[must_use]
 pub fn motion_for_grasp(
     motion: &MotionOutcome,

@@ -116,23 +116,38 @@ impl MotionOutcome {
     /// The same motion for an object that sits `in_hand` away from where the grasp put it:
     /// `in_hand` maps the held object's assumed pose in the hand frame to its measured one
     /// (`hand_from_object_measured = in_hand * hand_from_object_assumed`, see
-    /// [`crate::hold::measure_hold`]). Every hand pose (the steps and the alternatives) is
-    /// moved so that the object, held as it is, reaches the poses the solve found for it.
+    /// [`crate::hold::measure_hold`]). P1 (of the steps and of each alternative) is moved so
+    /// that the object, held as it is, reaches the pose the solve found for it; the follow-up
+    /// actions are then applied again to the hand as it now holds the object, since they are
+    /// motions of the hand: a tilt turns about the horizontal axis across the hand's closing line
+    /// as it is (an object squared up between the fingers tips along its own side, not along
+    /// the line the grasp closed on), a turn is about the hand's approach as it is. Moves along
+    /// world axes come out as the same poses moved.
     #[must_use]
     pub fn held_moved(&self, in_hand: &Isometry3<f64>) -> MotionOutcome {
         self.hands_moved(&in_hand.inverse())
     }
 
-    /// Every hand pose (steps and alternatives) post-multiplied by `change`, a motion of the
-    /// hand frame.
+    /// P1 of the steps and of each alternative post-multiplied by `change`, a motion of the hand
+    /// frame, and the follow-up actions applied again from it; a sequence that was not built
+    /// from the actions (no constraint set) has every pose post-multiplied.
     pub(crate) fn hands_moved(&self, change: &Isometry3<f64>) -> MotionOutcome {
         let mut out = self.clone();
-        for step in out
-            .steps
-            .iter_mut()
-            .chain(out.alternatives.iter_mut().flatten())
-        {
-            step.world_from_hand *= change;
+        let actions = self
+            .constraints
+            .as_ref()
+            .map_or(&[][..], |c| c.actions.as_slice());
+        for steps in std::iter::once(&mut out.steps).chain(out.alternatives.iter_mut()) {
+            match steps.first() {
+                Some(first) if steps.len() == actions.len() + 1 => {
+                    *steps = pose_sequence(&(first.world_from_hand * change), actions);
+                }
+                _ => {
+                    for step in steps.iter_mut() {
+                        step.world_from_hand *= change;
+                    }
+                }
+            }
         }
         out
     }
@@ -939,6 +954,81 @@ mod tests {
             direction: Unit::new_normalize(tip - tail),
             tail_pixel: Point2::new(1.0, 2.0),
             tip_pixel: Point2::new(3.0, 4.0),
+        }
+    }
+
+    #[test]
+    fn a_motion_moved_in_the_hand_tilts_across_the_closing_line_it_has() {
+        use copa_constraints::{Action, Direction};
+        use nalgebra::{Translation3, UnitQuaternion};
+        // A hand straight down over a kettle, closing along world +y, tilts it 120 degrees left.
+        let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        let p1 = Isometry3::from_parts(Translation3::new(0.42, 0.1, 0.3), down);
+        let actions = vec![
+            Action::Tilt {
+                direction: Direction::Left,
+                angle: 120f64.to_radians(),
+            },
+            Action::Move {
+                direction: Direction::Down,
+                distance: 0.02,
+            },
+        ];
+        let set = ConstraintSet {
+            constraints: Vec::new(),
+            actions: actions.clone(),
+        };
+        let steps = pose_sequence(&p1, &actions);
+        let motion = MotionOutcome {
+            elements: Vec::new(),
+            constraints: Some(set),
+            solve: None,
+            steps: steps.clone(),
+            alternatives: vec![steps.clone()],
+        };
+        // The object turned 10 degrees about the approach in the fingers: the hand is turned
+        // back to put it where the solve did, and the tilt is across the hand's closing line
+        // as the hand now is.
+        let in_hand = Isometry3::from_parts(
+            Translation3::new(0.004, -0.002, 0.01),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 10f64.to_radians()),
+        );
+        let moved = motion.held_moved(&in_hand);
+        let c1 = p1 * in_hand.inverse();
+        let want = pose_sequence(&c1, &actions);
+        for seq in std::iter::once(&moved.steps).chain(&moved.alternatives) {
+            assert_eq!(seq.len(), 3);
+            for (a, b) in seq.iter().zip(&want) {
+                let d = (a.world_from_hand.to_homogeneous() - b.world_from_hand.to_homogeneous())
+                    .abs()
+                    .max();
+                assert!(d < 1e-12, "{d}");
+                assert_eq!(a.gripper, b.gripper);
+                assert_eq!(a.action, b.action);
+            }
+        }
+        // The tilted hand's x axis (across the closing line) stays level: the object tips along
+        // its side. Moving the tilted pose instead would tip it askew by the 10 degrees.
+        let x = moved.steps[1].world_from_hand.rotation * Vector3::x();
+        assert!(x.z.abs() < 1e-9, "{x}");
+        let askew = (steps[1].world_from_hand * in_hand.inverse()).rotation * Vector3::x();
+        assert!(askew.z.abs() > 0.1, "{askew}");
+        // Held 1 cm deeper, the first pose is 1 cm higher, and the move down stays 2 cm.
+        let drop = moved.steps[2].world_from_hand.translation.vector
+            - moved.steps[1].world_from_hand.translation.vector;
+        assert!((drop - Vector3::new(0.0, 0.0, -0.02)).norm() < 1e-12);
+        // Without a constraint set (a pose written directly), every pose is moved.
+        let direct = MotionOutcome {
+            constraints: None,
+            ..motion.clone()
+        };
+        let moved = direct.held_moved(&in_hand);
+        for (a, b) in moved.steps.iter().zip(&steps) {
+            let want = b.world_from_hand * in_hand.inverse();
+            let d = (a.world_from_hand.to_homogeneous() - want.to_homogeneous())
+                .abs()
+                .max();
+            assert!(d < 1e-12);
         }
     }
 
