@@ -701,15 +701,18 @@ fn rest_of_object(
 /// A held part's vector oriented by the object's structure, so that the same part of the same
 /// object points the same way however it was grasped: away from the rest of the object (`rest`,
 /// the centroid of its other parts: a stem away from its blossom, a spoon's handle away from its
-/// bowl, a hammer's handle away from its head), or, for an object seen as one part, by
-/// [`pointing_away`] from the hand.
+/// bowl, a hammer's handle away from its head), or, for an object seen as one part or one whose
+/// rest lies along the part's middle third (a kettle's body under its handle, the lenses behind
+/// a frame: no end is nearer it), by [`pointing_away`] from the hand.
 fn held_vector(
     element: PartElement,
     rest: Option<&Point3<f64>>,
     hand: &Point3<f64>,
 ) -> PartElement {
     match (element, rest) {
-        (PartElement::Vector { tail, tip, .. }, Some(rest)) => {
+        (PartElement::Vector { tail, tip, .. }, Some(rest))
+            if !beside_middle(&tail, &tip, rest) =>
+        {
             if (tip - rest).norm() < (tail - rest).norm() {
                 reversed(element)
             } else {
@@ -718,6 +721,18 @@ fn held_vector(
         }
         _ => pointing_away(element, hand),
     }
+}
+
+/// Whether `p` projects onto the middle third of the segment from `tail` to `tip`.
+fn beside_middle(tail: &Point3<f64>, tip: &Point3<f64>, p: &Point3<f64>) -> bool {
+    let along = tip - tail;
+    let len2 = along.norm_squared();
+    let t = if len2 > 0.0 {
+        (p - tail).dot(&along) / len2
+    } else {
+        0.5
+    };
+    (1.0 / 3.0..=2.0 / 3.0).contains(&t)
 }
 
 /// A vector element turned end for end (a surface as it is).
@@ -1092,5 +1107,23 @@ mod tests {
         let near_tip = Point3::new(0.48, 0.0, 0.06);
         assert_eq!(held_vector(v, None, &near_tip), pointing_away(v, &near_tip));
         assert_ne!(held_vector(v, None, &near_tip), v);
+        // The rest beside the middle third (a kettle's body under its handle, a little nearer
+        // the tip): no end is nearer it, so the hand decides too.
+        let body = Point3::new(0.42, 0.0, -0.03);
+        assert_eq!(
+            held_vector(v, Some(&body), &near_tip),
+            pointing_away(v, &near_tip)
+        );
+        assert_ne!(held_vector(v, Some(&body), &near_tip), v);
+        let middle = Point3::new(0.4, 0.0, 0.06);
+        assert_eq!(held_vector(v, Some(&body), &middle), v);
+        // Just outside the middle third, the rest decides again.
+        let past = Point3::new(0.44, 0.0, -0.03);
+        match held_vector(v, Some(&past), &Point3::new(0.31, 0.0, 0.06)) {
+            PartElement::Vector { tail, tip, .. } => {
+                assert_eq!((tail, tip), (flipped_tail, flipped_tip));
+            }
+            other => panic!("{other:?}"),
+        }
     }
 }
