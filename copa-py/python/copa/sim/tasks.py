@@ -426,8 +426,10 @@ def pour(seed: int) -> Variation:
     # The handle is a flat tab standing 4 cm above the right (-y) rim and the spout juts out of
     # the left wall, toward the cup; the water runs out over the left rim. Gripped from above
     # across the tab, the kettle is carried upright and then tipped over its spout by tilting the
-    # hand to the left; past a quarter turn the rim swings under the handle, so the handle is held
-    # just beyond the cup.
+    # hand to the left; past a quarter turn the rim swings under the handle, so the spout is held
+    # just beyond the cup and low over it (the answer places the spout: the handle's part, seen
+    # from the front, also takes in the body's front wall, whose centre lies 3.5 cm off the
+    # spout's line).
     kx, ky = rng.uniform(0.40, 0.46), rng.uniform(-0.24, -0.16)
     cx, cy = rng.uniform(0.40, 0.48), rng.uniform(0.04, 0.12)
     kcol = PALETTE[str(rng.choice(["red", "orange", "purple"]))]
@@ -459,7 +461,7 @@ def pour(seed: int) -> Variation:
     bodies = [kettle, cup, *balls, _distractor(rng, [(kx, ky), (cx, cy)])]
     constraints = f"""<Start Constraint>
 1. Keep the current orientation.
-2. Point {{kettle_handle.id}} is inside the box from {_above(cx, cy + 0.035, 0.24, 0.26, 0.015)}.
+2. Point {{kettle_spout.id}} is inside the box from {_above(cx, cy + 0.1, 0.22, 0.24, 0.015)}.
 <End Constraint>
 <Start Subsequent Actions>
 1. Tilt the end-effector 120 degrees to the left.
