@@ -491,8 +491,9 @@ impl PyMotion {
     }
 
     /// The same motion for an object held ``in_hand`` (4x4, ``Hold.in_hand``) away from where
-    /// the grasp put it: every hand pose moved so that the object, held as it is, reaches the
-    /// poses solved for it.
+    /// the grasp put it: P1 moved so that the object, held as it is, reaches the pose solved for
+    /// it, and the follow-up actions applied again from there (a tilt turns across the hand's
+    /// closing line as it now is).
     fn held_moved(&self, in_hand: &Bound<'_, PyAny>) -> PyResult<PyMotion> {
         let d = crate::pose("in_hand", &crate::capture::f64_2d("in_hand", in_hand)?)?;
         Ok(PyMotion {

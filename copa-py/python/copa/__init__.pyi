@@ -335,7 +335,8 @@ class Motion:
         """name, id, kind ("vector" | "surface"), point, direction, object, part, grasped; a vector
         also has tail and tip, and its point is the tip (what ``Point N`` constrains)."""
     def held_moved(self, in_hand: Pose) -> Motion:
-        """The hand poses for an object held ``in_hand`` away from where the grasp put it."""
+        """The hand poses for an object held ``in_hand`` away from where the grasp put it: P1
+        moved so the object reaches its solved pose, the follow-up actions applied again from it."""
     def write_images(self, dir: str | Path) -> None: ...
 
 class Hold:
