@@ -1601,6 +1601,26 @@ impl Checker {
         })
     }
 
+    /// [`Checker::motion_valid_at`], or [`Checker::motion_valid_to_valid`] when `b_valid`
+    /// (the thread's own buffers).
+    pub(crate) fn motion_valid_at_ends(
+        &self,
+        a: &[f64],
+        b: &[f64],
+        samples_per_radian: f64,
+        b_valid: bool,
+    ) -> bool {
+        if !b_valid {
+            return self.motion_valid_at(a, b, samples_per_radian);
+        }
+        SCRATCH.with(|cell| match cell.try_borrow_mut() {
+            Ok(mut guard) => self.motion_valid_to_valid(a, b, samples_per_radian, &mut guard),
+            Err(_) => {
+                self.motion_valid_to_valid(a, b, samples_per_radian, &mut CheckScratch::default())
+            }
+        })
+    }
+
     /// [`Checker::motion_valid_at`] with buffers passed in.
     #[must_use]
     pub fn motion_valid_with(
@@ -1613,12 +1633,31 @@ impl Checker {
         if !self.motion_is_proven() {
             return self.motion_valid_sampled_with(a, b, samples_per_radian, scratch);
         }
-        self.motion_swept(a, b, samples_per_radian, scratch, true)
+        self.motion_swept(a, b, samples_per_radian, scratch, true, false)
+    }
+
+    /// [`Checker::motion_valid_with`] for a motion whose end `b` is known to pass
+    /// [`Checker::is_valid`] (a waypoint of a valid path, a point on one of its motions, a node
+    /// of a tree): the swept test skips its first, ungrown test of `b` (the halving proves `b`
+    /// free with the rest of the motion), and gives the same answer.
+    #[must_use]
+    pub(crate) fn motion_valid_to_valid(
+        &self,
+        a: &[f64],
+        b: &[f64],
+        samples_per_radian: f64,
+        scratch: &mut CheckScratch,
+    ) -> bool {
+        if !self.motion_is_proven() {
+            return self.motion_valid_sampled_with(a, b, samples_per_radian, scratch);
+        }
+        self.motion_swept(a, b, samples_per_radian, scratch, true, true)
     }
 
     /// The swept test of [`Checker::motion_valid_with`]; `halving` chooses intervals halved
     /// from the whole motion down (used whenever every part fits a [`Parts`] set and nothing is
-    /// attached) over the uniform intervals of the resolution, split further where needed.
+    /// attached) over the uniform intervals of the resolution, split further where needed;
+    /// `b_valid` skips the first test of `b` (which the caller knows to pass).
     fn motion_swept(
         &self,
         a: &[f64],
@@ -1626,6 +1665,7 @@ impl Checker {
         samples_per_radian: f64,
         scratch: &mut CheckScratch,
         halving: bool,
+        b_valid: bool,
     ) -> bool {
         let dof = self.dof();
         if a.len() != dof
@@ -1652,7 +1692,7 @@ impl Checker {
         } = scratch;
         // The end first, without growth (where a step most often fails), before the motion's
         // paddings are worked out.
-        if !self.poses_in(b, chain, poses, |p| self.free(p)) {
+        if !b_valid && !self.poses_in(b, chain, poses, |p| self.free(p)) {
             return false;
         }
         self.motion_pads(a, b, pads);
@@ -2301,8 +2341,8 @@ mod tests {
                 .zip(chain.lower().iter().zip(chain.upper()))
                 .map(|(x, (l, u))| (x + size * (rng.random::<f64>() - 0.5)).clamp(*l, *u))
                 .collect();
-            let halved = c.motion_swept(&a, &b, 32.0, &mut scratch, true);
-            let uniform = c.motion_swept(&a, &b, 32.0, &mut scratch, false);
+            let halved = c.motion_swept(&a, &b, 32.0, &mut scratch, true, false);
+            let uniform = c.motion_swept(&a, &b, 32.0, &mut scratch, false, false);
             agree += usize::from(halved == uniform);
             if halved {
                 accepted += 1;

@@ -444,7 +444,15 @@ impl Search<'_> {
 
     /// Extends `tree` by one step toward `target` from its nearest node, or from node `from`
     /// when given (the node the previous step of a connect added, which lies on the way).
-    fn grow(&mut self, tree: &mut Tree, target: &[f64], from: Option<usize>) -> Grow {
+    /// `target_valid` says that `target` is known to be valid (a node of the other tree), so a
+    /// step that reaches it need not test it again.
+    fn grow(
+        &mut self,
+        tree: &mut Tree,
+        target: &[f64],
+        from: Option<usize>,
+        target_valid: bool,
+    ) -> Grow {
         let n = from.unwrap_or_else(|| tree.nearest(target));
         let from = tree.node(n);
         let d = distance(from, target);
@@ -457,10 +465,12 @@ impl Search<'_> {
             self.scratch
                 .extend(from.iter().zip(target).map(|(a, b)| a + (b - a) * s));
         }
-        if !self
-            .checker
-            .motion_valid_at(from, &self.scratch, self.settings.resolution)
-        {
+        if !self.checker.motion_valid_at_ends(
+            from,
+            &self.scratch,
+            self.settings.resolution,
+            reach && target_valid,
+        ) {
             return Grow::Trapped;
         }
         let i = tree.push(&self.scratch, n as u32);
@@ -562,7 +572,7 @@ fn run_search(
         }
         iterations += 1;
         s.sample(&mut sample);
-        let new = match s.grow(&mut ta, &sample, None) {
+        let new = match s.grow(&mut ta, &sample, None, false) {
             Grow::Trapped => None,
             Grow::Advanced(i) | Grow::Reached(i) => Some(i),
         };
@@ -572,7 +582,7 @@ fn run_search(
             // node just added.
             let mut from = None;
             loop {
-                match s.grow(&mut tb, &target, from) {
+                match s.grow(&mut tb, &target, from, true) {
                     Grow::Trapped => break,
                     Grow::Advanced(i) => from = Some(i),
                     Grow::Reached(ib) => {
@@ -723,7 +733,7 @@ pub fn rrt_connect(
         ));
     }
     for (g, q) in &usable {
-        if checker.motion_valid_at(start, q, settings.resolution) {
+        if checker.motion_valid_at_ends(start, q, settings.resolution, true) {
             return Ok(PlanReport {
                 status: PlanStatus::Solved,
                 path: vec![start.to_vec(), q.clone()],
