@@ -13,7 +13,7 @@ use crate::convert::{
     Pose32, parry_from_iso, parry_from_pose32, pose32_from_iso, pose32_from_matrix,
 };
 use crate::error::{PlanError, Result};
-use crate::kin::Kin;
+use crate::kin::{Kin, LANES};
 use crate::moveit::{AttachedObject, Scene};
 use crate::robot::RobotCollision;
 use crate::world::{BATCH, FAR, SPHERE_PAD, SphereBatch, World, point_box_dist2};
@@ -209,6 +209,14 @@ pub struct CheckScratch {
     /// Intervals of the halving still to test: `[t0, t1]`, the parts to test and the set of
     /// [`Near`] lists to look in.
     halves: Vec<(f64, f64, Parts, u32)>,
+    /// The middles of up to [`LANES`] queued intervals, variable by variable, lane by lane.
+    lane_q: Vec<[f64; LANES]>,
+    /// Their chain-link poses, configuration by configuration ([`Kin::poses_lanes`]).
+    lane_poses: Vec<Pose32>,
+    /// Batches of poses worked out lane by lane so far.
+    lane_batches: u64,
+    /// Every pose one configuration at a time (the reference for the lanes, in tests).
+    scalar_only: bool,
 }
 
 /// Most shapes kept in a [`Near`] list.
@@ -1689,6 +1697,10 @@ impl Checker {
             near,
             fresh,
             halves,
+            lane_q,
+            lane_poses,
+            lane_batches,
+            scalar_only,
         } = scratch;
         // The end first, without growth (where a step most often fails), before the motion's
         // paddings are worked out.
@@ -1739,14 +1751,50 @@ impl Checker {
             fresh.resize(nl, Near::EMPTY);
             let mut head = 0;
             let links = self.robot.chain().link_names().len();
+            // The intervals `batch..batch + batched` of `halves` whose middles' poses are in
+            // `lane_poses`.
+            let (mut batch, mut batched) = (0, 0);
+            lane_q.resize(dof, [0.0; LANES]);
+            lane_poses.resize(LANES * links, Pose32::IDENTITY);
             while let Some(&(t0, t1, on, set)) = halves.get(head) {
+                let h = head;
                 head += 1;
                 let tm = 0.5 * (t0 + t1);
                 let w = width(t0, t1);
                 let lists = &near[set as usize * nl..(set as usize + 1) * nl];
+                let in_batch = h >= batch && h < batch + batched;
                 let outcome = if head == 1 && poses.len() >= links {
                     // The middle interval: `poses` still holds the motion's middle.
                     self.prove_parts(&poses[..links], pads, w, on, lists, fresh)
+                } else if let Some(kin) = self
+                    .kin
+                    .as_ref()
+                    .filter(|_| in_batch || (!*scalar_only && halves.len() - h >= LANES))
+                {
+                    // The middles of the next LANES queued intervals (this one and those after
+                    // it) at once, when that many are queued (fewer do not repay the lanes'
+                    // cost); the intervals are the same whichever order they are tested in, and
+                    // so is the answer.
+                    if !in_batch {
+                        (batch, batched) = (h, LANES);
+                        for (l, &(u0, u1, _, _)) in halves[h..h + batched].iter().enumerate() {
+                            let t = 0.5 * (u0 + u1);
+                            for (d, lanes) in lane_q.iter_mut().enumerate() {
+                                lanes[l] = a[d] + (b[d] - a[d]) * t;
+                            }
+                        }
+                        kin.poses_lanes(lane_q, lane_poses);
+                        *lane_batches += 1;
+                    }
+                    let l = h - batch;
+                    self.prove_parts(
+                        &lane_poses[l * links..(l + 1) * links],
+                        pads,
+                        w,
+                        on,
+                        lists,
+                        fresh,
+                    )
                 } else {
                     lerp(q, tm);
                     self.poses_in(q, chain, poses, |p| {
@@ -2359,6 +2407,45 @@ mod tests {
         // may differ only where a motion grazes a shape within the smallest growth).
         assert!(accepted > 50 && refused > 50, "{accepted} / {refused}");
         assert!(agree * 100 >= total * 98, "{agree} of {total}");
+    }
+
+    #[test]
+    fn motions_tested_with_poses_in_lanes_agree_with_one_pose_at_a_time() {
+        let c = Checker::new(cluttered(), RobotCollision::panda().expect("panda"));
+        let chain = c.robot.chain().clone();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(23);
+        let mut lanes = CheckScratch::default();
+        let mut one = CheckScratch {
+            scalar_only: true,
+            ..CheckScratch::default()
+        };
+        let (mut accepted, mut refused) = (0, 0);
+        let mut total = 0;
+        while total < 600 {
+            let a: Vec<f64> = chain.random_configuration(&mut rng);
+            if !c.is_valid(&a) {
+                continue;
+            }
+            total += 1;
+            let size = 0.05 + 2.5 * rng.random::<f64>();
+            let b: Vec<f64> = a
+                .iter()
+                .zip(chain.lower().iter().zip(chain.upper()))
+                .map(|(x, (l, u))| (x + size * (rng.random::<f64>() - 0.5)).clamp(*l, *u))
+                .collect();
+            let got = c.motion_valid_with(&a, &b, 32.0, &mut lanes);
+            let want = c.motion_valid_with(&a, &b, 32.0, &mut one);
+            assert_eq!(got, want, "{a:?} -> {b:?}");
+            if got {
+                accepted += 1;
+                assert!(c.motion_valid_sampled_with(&a, &b, 1024.0, &mut one));
+            } else {
+                refused += 1;
+            }
+        }
+        assert_eq!(one.lane_batches, 0);
+        assert!(lanes.lane_batches > 100, "{}", lanes.lane_batches);
+        assert!(accepted > 50 && refused > 50, "{accepted} / {refused}");
     }
 
     #[test]

@@ -288,6 +288,201 @@ impl Kin {
     }
 }
 
+/// Configurations that [`Kin::poses_lanes`] takes at once.
+pub(crate) const LANES: usize = copa_robot::SIN_COS_LANES;
+
+/// [`Frame`]s of [`LANES`] configurations, each entry lane by lane.
+#[derive(Clone, Copy)]
+struct Frames {
+    r: [[[f64; LANES]; 3]; 3],
+    t: [[f64; LANES]; 3],
+}
+
+impl Frames {
+    const IDENTITY: Self = Self {
+        r: [
+            [[1.0; LANES], [0.0; LANES], [0.0; LANES]],
+            [[0.0; LANES], [1.0; LANES], [0.0; LANES]],
+            [[0.0; LANES], [0.0; LANES], [1.0; LANES]],
+        ],
+        t: [[0.0; LANES]; 3],
+    };
+
+    /// `self.t += self.r * t` lane by lane (the arithmetic of [`Frame::then`]).
+    #[inline(always)]
+    fn shift(&mut self, t: &[f64; 3]) {
+        let Self { r, t: ft } = self;
+        for (ot, row) in ft.iter_mut().zip(r.iter()) {
+            for l in 0..LANES {
+                // `ot + x` is `x + ot`, the order of `Frame::then`: addition commutes exactly.
+                ot[l] += row[0][l] * t[0] + row[1][l] * t[1] + row[2][l] * t[2];
+            }
+        }
+    }
+
+    /// [`Frame::then_turn`] lane by lane (the same arithmetic, so the same results).
+    #[inline(always)]
+    fn then_turn(&mut self, turn: Turn, r: &[[f64; 3]; 3], t: &[f64; 3]) {
+        // The translation first: it uses the rotation before the turn.
+        self.shift(t);
+        match turn {
+            Turn::Identity => {}
+            Turn::Quarter { col, sign } => {
+                // Column j becomes column col[j]: a swap of two columns when two are exchanged
+                // (the only kind the Panda has), else through a copy.
+                let fixed = (0..3).filter(|&j| col[j] == j).count();
+                for row in &mut self.r {
+                    match fixed {
+                        3 => {}
+                        1 => {
+                            let j = (0..3).find(|&j| col[j] != j).unwrap_or(0);
+                            row.swap(j, col[j]);
+                        }
+                        _ => {
+                            let old = *row;
+                            for j in 0..3 {
+                                row[j] = old[col[j]];
+                            }
+                        }
+                    }
+                    for j in 0..3 {
+                        if sign[j] != 1.0 {
+                            for x in &mut row[j] {
+                                *x *= sign[j];
+                            }
+                        }
+                    }
+                }
+            }
+            Turn::General => {
+                for row in &mut self.r {
+                    let old = *row;
+                    for j in 0..3 {
+                        for l in 0..LANES {
+                            row[j][l] =
+                                old[0][l] * r[0][j] + old[1][l] * r[1][j] + old[2][l] * r[2][j];
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// `self * r` for a rotation given lane by lane (the arithmetic of [`Frame::then`] with
+    /// no translation).
+    #[inline(always)]
+    fn rotate(&mut self, r: &[[[f64; LANES]; 3]; 3]) {
+        self.shift(&[0.0; 3]);
+        for row in &mut self.r {
+            let old = *row;
+            for j in 0..3 {
+                for l in 0..LANES {
+                    row[j][l] =
+                        old[0][l] * r[0][j][l] + old[1][l] * r[1][j][l] + old[2][l] * r[2][j][l];
+                }
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn to32(&self, l: usize) -> Pose32 {
+        let r = &self.r;
+        let t = &self.t;
+        Pose32 {
+            r: [
+                [r[0][0][l] as f32, r[0][1][l] as f32, r[0][2][l] as f32],
+                [r[1][0][l] as f32, r[1][1][l] as f32, r[1][2][l] as f32],
+                [r[2][0][l] as f32, r[2][1][l] as f32, r[2][2][l] as f32],
+            ],
+            t: [t[0][l] as f32, t[1][l] as f32, t[2][l] as f32],
+        }
+    }
+}
+
+impl Kin {
+    /// [`Kin::poses`] of [`LANES`] configurations at once, the same poses lane by lane:
+    /// `q[v][l]` is variable `v` of configuration `l` (`q` has the chain's length), and the
+    /// poses of configuration `l` go to `out[l * links..(l + 1) * links]` (`links` =
+    /// [`Kin::links`]; `out` holds at least `LANES * links`).
+    pub(crate) fn poses_lanes(&self, q: &[[f64; LANES]], out: &mut [Pose32]) {
+        debug_assert_eq!(q.len(), self.dof);
+        let links = self.steps.len() + 1;
+        debug_assert!(out.len() >= LANES * links);
+        let mut f = Frames::IDENTITY;
+        for l in 0..LANES {
+            out[l * links] = Pose32::IDENTITY;
+        }
+        for (k, s) in self.steps.iter().enumerate() {
+            f.then_turn(s.turn, &s.r, &s.t);
+            let value = || {
+                let mut v = [0.0f64; LANES];
+                for (x, qv) in v.iter_mut().zip(&q[s.var]) {
+                    *x = s.mult * qv + s.offset;
+                }
+                v
+            };
+            match s.motion {
+                Motion::Fixed => {}
+                Motion::RotZ => {
+                    let (mut sn, mut cs) = ([0.0; LANES], [0.0; LANES]);
+                    copa_robot::sin_cos_lanes(&value(), &mut sn, &mut cs);
+                    for row in &mut f.r {
+                        let (x, y) = (row[0], row[1]);
+                        for l in 0..LANES {
+                            row[0][l] = cs[l] * x[l] + sn[l] * y[l];
+                            row[1][l] = cs[l] * y[l] - sn[l] * x[l];
+                        }
+                    }
+                }
+                Motion::Rot(a) => {
+                    let (mut sn, mut cs) = ([0.0; LANES], [0.0; LANES]);
+                    copa_robot::sin_cos_lanes(&value(), &mut sn, &mut cs);
+                    let mut r = [[[0.0f64; LANES]; 3]; 3];
+                    for l in 0..LANES {
+                        let (sn, cs) = (sn[l], cs[l]);
+                        let k = 1.0 - cs;
+                        let m = [
+                            [
+                                cs + k * a[0] * a[0],
+                                k * a[0] * a[1] - sn * a[2],
+                                k * a[0] * a[2] + sn * a[1],
+                            ],
+                            [
+                                k * a[1] * a[0] + sn * a[2],
+                                cs + k * a[1] * a[1],
+                                k * a[1] * a[2] - sn * a[0],
+                            ],
+                            [
+                                k * a[2] * a[0] - sn * a[1],
+                                k * a[2] * a[1] + sn * a[0],
+                                cs + k * a[2] * a[2],
+                            ],
+                        ];
+                        for i in 0..3 {
+                            for j in 0..3 {
+                                r[i][j][l] = m[i][j];
+                            }
+                        }
+                    }
+                    f.rotate(&r);
+                }
+                Motion::Slide(a) => {
+                    let v = value();
+                    for (ot, row) in f.t.iter_mut().zip(&f.r) {
+                        for l in 0..LANES {
+                            let d = [a[0] * v[l], a[1] * v[l], a[2] * v[l]];
+                            ot[l] += row[0][l] * d[0] + row[1][l] * d[1] + row[2][l] * d[2];
+                        }
+                    }
+                }
+            }
+            for l in 0..LANES {
+                out[l * links + k + 1] = f.to32(l);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -319,6 +514,37 @@ mod tests {
         }
         // Both are f64 products rounded once to f32.
         assert!(worst < 1e-6, "{worst}");
+    }
+
+    #[test]
+    fn lanes_give_the_poses_of_one_at_a_time() {
+        let robot = crate::RobotCollision::panda().expect("panda");
+        let chain = robot.chain();
+        let kin = Kin::new(robot.robot(), chain).expect("kin");
+        let n = kin.links();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(5);
+        let mut one = vec![Pose32::IDENTITY; n];
+        let mut all = vec![Pose32::IDENTITY; LANES * n];
+        for _ in 0..100 {
+            let qs: Vec<Vec<f64>> = (0..LANES)
+                .map(|_| chain.random_configuration(&mut rng))
+                .collect();
+            let mut q = vec![[0.0; LANES]; kin.dof];
+            for (l, c) in qs.iter().enumerate() {
+                for (v, x) in c.iter().enumerate() {
+                    q[v][l] = *x;
+                }
+            }
+            kin.poses_lanes(&q, &mut all);
+            for (l, c) in qs.iter().enumerate() {
+                kin.poses(c, &mut one);
+                for (a, b) in one.iter().zip(&all[l * n..(l + 1) * n]) {
+                    // Bit for bit.
+                    assert_eq!(a.r, b.r);
+                    assert_eq!(a.t, b.t);
+                }
+            }
+        }
     }
 
     #[test]

@@ -80,4 +80,4 @@ pub use error::{Result, RobotError};
 pub use ik::{BudgetClock, IkMode, IkReport, IkSettings, IkSolver, IkStatus};
 pub use model::{CollisionElement, Joint, JointKind, JointLimits, Link, Mimic, Robot, Shape};
 pub use srdf::{DisabledPair, Group, GroupState, Srdf};
-pub use trig::sin_cos;
+pub use trig::{LANES as SIN_COS_LANES, sin_cos, sin_cos_lanes};

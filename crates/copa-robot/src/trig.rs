@@ -99,12 +99,12 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 }
 
 /// Lanes of [`sin_cos_lanes`].
-pub(crate) const LANES: usize = 8;
+pub const LANES: usize = 8;
 
 /// [`sin_cos`] of eight values at once (the same results, lane by lane), written as straight loops
 /// over the lanes so that they run as vector instructions.
 #[inline(always)]
-pub(crate) fn sin_cos_lanes(x: &[f64; LANES], sin: &mut [f64; LANES], cos: &mut [f64; LANES]) {
+pub fn sin_cos_lanes(x: &[f64; LANES], sin: &mut [f64; LANES], cos: &mut [f64; LANES]) {
     if !x.iter().all(|v| v.abs() < FAST_RANGE) {
         for ((v, s), c) in x.iter().zip(sin.iter_mut()).zip(cos.iter_mut()) {
             (*s, *c) = sin_cos(*v);
