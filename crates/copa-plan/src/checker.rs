@@ -934,7 +934,7 @@ impl Checker {
 
     /// The fine spheres of group `c` of link `l` at `pose`, grown by `pad`, against the shapes
     /// `sub` its bound touches: the object of the first one hit.
-    #[inline(always)]
+    #[inline(never)]
     fn fine_hit(
         &self,
         l: &crate::robot::LinkGeom,
@@ -955,7 +955,7 @@ impl Checker {
     /// For link `l` (at most `L` groups) at chain-link pose `pose`, every group's bound grown
     /// by `pad` against each candidate shape at once: `masks[j]` gets bit `k` when group `k`
     /// touches `cands[j]` (the test [`World::filter`] makes).
-    #[inline(always)]
+    #[inline(never)]
     fn group_masks<const L: usize>(
         &self,
         l: &crate::robot::LinkGeom,
