@@ -372,8 +372,73 @@ pub struct Checker {
     kin: Option<Kin>,
     /// Per geometry link, the radius of its bounding sphere.
     bound_r: Vec<f32>,
+    /// Per geometry link, its first [`GROUP_LANES`] groups' bounds lane by lane.
+    group_lanes: Vec<GroupLanes>,
     /// Bit `i` for each of the first 64 geometry links that moves with the chain's joints.
     moving: u64,
+}
+
+/// Most groups of a link that [`GroupLanes`] holds (the most [`Checker::group_masks`] takes).
+const GROUP_LANES: usize = 32;
+
+/// A link's group bounds in its chain link's frame, coordinate by coordinate, lane by lane, so
+/// that placing them all is a few vector operations.
+#[derive(Debug, Clone)]
+struct GroupLanes {
+    /// Per coordinate, the centres (0 past the link's groups).
+    c: [[f32; GROUP_LANES]; 3],
+    /// The radii (0 past the link's groups).
+    r: [f32; GROUP_LANES],
+    /// How many groups are held.
+    n: usize,
+}
+
+impl GroupLanes {
+    fn of(l: &crate::robot::LinkGeom) -> Self {
+        let mut g = Self {
+            c: [[0.0; GROUP_LANES]; 3],
+            r: [0.0; GROUP_LANES],
+            n: l.clusters.len().min(GROUP_LANES),
+        };
+        for (k, c) in l.clusters.iter().take(GROUP_LANES).enumerate() {
+            for a in 0..3 {
+                g.c[a][k] = c.bound[a];
+            }
+            g.r[k] = c.bound[3];
+        }
+        g
+    }
+
+    /// The first `L` (at most [`GROUP_LANES`]) group bounds placed at `pose` (the arithmetic of
+    /// [`Pose32::apply`], so the same centres), radii grown by `pad`; lanes past the groups are
+    /// points of radius 0 far from every shape.
+    #[inline(always)]
+    #[allow(clippy::type_complexity)]
+    fn placed<const L: usize>(
+        &self,
+        pose: &Pose32,
+        pad: f32,
+    ) -> ([f32; L], [f32; L], [f32; L], [f32; L]) {
+        let (mut x, mut y, mut z, mut r) = ([0.0f32; L], [0.0f32; L], [0.0f32; L], [0.0f32; L]);
+        let (cx, cy, cz, cr) = (
+            &self.c[0][..L],
+            &self.c[1][..L],
+            &self.c[2][..L],
+            &self.r[..L],
+        );
+        let (m, t) = (&pose.r, &pose.t);
+        for k in 0..L {
+            let (a, b, c) = (cx[k], cy[k], cz[k]);
+            x[k] = m[0][0] * a + m[0][1] * b + m[0][2] * c + t[0];
+            y[k] = m[1][0] * a + m[1][1] * b + m[1][2] * c + t[1];
+            z[k] = m[2][0] * a + m[2][1] * b + m[2][2] * c + t[2];
+            r[k] = cr[k] + pad;
+        }
+        for k in self.n.min(L)..L {
+            (x[k], y[k], z[k], r[k]) = (FAR, FAR, FAR, 0.0);
+        }
+        (x, y, z, r)
+    }
 }
 
 /// Geometry links whose bound centres [`Checker::bound_centres`] keeps.
@@ -423,6 +488,7 @@ impl Checker {
             axes: Vec::new(),
             kin: None,
             bound_r: Vec::new(),
+            group_lanes: Vec::new(),
             moving: 0,
         };
         me.kin = Kin::new(me.robot.robot(), me.robot.chain());
@@ -616,6 +682,7 @@ impl Checker {
     fn refresh(&mut self) {
         let links = &self.robot.links;
         self.bound_r = links.iter().map(|l| l.bound[3]).collect();
+        self.group_lanes = links.iter().map(GroupLanes::of).collect();
         let names: Vec<&str> = links.iter().map(|l| l.name.as_str()).collect();
         // Static links: their pose is the same at the limits and in the middle.
         let chain = self.robot.chain();
@@ -899,14 +966,15 @@ impl Checker {
         let mut masks = [0u64; MAX];
         let masks = &mut masks[..n];
         let groups = l.clusters.len();
+        let g = &self.group_lanes[i];
         if groups <= 8 {
-            self.group_masks::<8>(l, pose, pad, &cands[..n], masks);
+            self.group_masks::<8>(l, g, pose, pad, &cands[..n], masks);
         } else if groups <= 16 {
-            self.group_masks::<16>(l, pose, pad, &cands[..n], masks);
+            self.group_masks::<16>(l, g, pose, pad, &cands[..n], masks);
         } else if groups <= 24 {
-            self.group_masks::<24>(l, pose, pad, &cands[..n], masks);
-        } else if groups <= 32 {
-            self.group_masks::<32>(l, pose, pad, &cands[..n], masks);
+            self.group_masks::<24>(l, g, pose, pad, &cands[..n], masks);
+        } else if groups <= GROUP_LANES {
+            self.group_masks::<GROUP_LANES>(l, g, pose, pad, &cands[..n], masks);
         } else {
             return self.link_world_groups(i, pose, pad, coarse, &cands[..n]);
         }
@@ -959,17 +1027,13 @@ impl Checker {
     fn group_masks<const L: usize>(
         &self,
         l: &crate::robot::LinkGeom,
+        g: &GroupLanes,
         pose: &Pose32,
         pad: f32,
         cands: &[u32],
         masks: &mut [u64],
     ) {
-        // Unused lanes: a point of radius 0 far from every shape.
-        let (mut x, mut y, mut z, mut r) = ([FAR; L], [FAR; L], [FAR; L], [0.0f32; L]);
-        for (k, c) in l.clusters.iter().take(L).enumerate() {
-            let p = place(pose, &c.bound);
-            (x[k], y[k], z[k], r[k]) = (p[0], p[1], p[2], c.bound[3] + pad);
-        }
+        let (x, y, z, r) = g.placed::<L>(pose, pad);
         let used = if l.clusters.len() >= 64 {
             u64::MAX
         } else {
@@ -2407,6 +2471,37 @@ mod tests {
         // may differ only where a motion grazes a shape within the smallest growth).
         assert!(accepted > 50 && refused > 50, "{accepted} / {refused}");
         assert!(agree * 100 >= total * 98, "{agree} of {total}");
+    }
+
+    #[test]
+    fn group_bounds_placed_in_lanes_are_those_placed_one_at_a_time() {
+        let c = Checker::new(World::new(), RobotCollision::panda().expect("panda"));
+        let chain = c.robot.chain().clone();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(29);
+        let (mut groups, mut tested) = (0, 0);
+        for _ in 0..50 {
+            let q: Vec<f64> = chain.random_configuration(&mut rng);
+            let pad = rng.random::<f32>() * 0.1;
+            c.with_poses(&q, |poses| {
+                for (l, g) in c.robot.links.iter().zip(&c.group_lanes) {
+                    if l.clusters.len() > GROUP_LANES {
+                        continue;
+                    }
+                    groups = groups.max(l.clusters.len());
+                    let pose = &poses[l.chain_link];
+                    let (x, y, z, r) = g.placed::<GROUP_LANES>(pose, pad);
+                    for k in 0..GROUP_LANES {
+                        let (want, rw) = match l.clusters.get(k) {
+                            Some(cl) => (place(pose, &cl.bound), cl.bound[3] + pad),
+                            None => ([FAR; 3], 0.0),
+                        };
+                        assert_eq!([x[k], y[k], z[k], r[k]], [want[0], want[1], want[2], rw]);
+                        tested += 1;
+                    }
+                }
+            });
+        }
+        assert!(groups > 8 && tested > 1000, "{groups} {tested}");
     }
 
     #[test]
