@@ -803,6 +803,10 @@ impl World {
             r2[k] = rp[k] * rp[k];
             hit[k] = box_dist2([x[k], y[k], z[k]], o.lo, o.hi) <= r2[k];
         }
+        // No sphere near the shape's bounding box: none touches the shape.
+        if !hit.contains(&true) {
+            return 0;
+        }
         match o.prim {
             Prim::Aabb { lo, hi } => {
                 for k in 0..L {
