@@ -967,10 +967,16 @@ impl Checker {
         let masks = &mut masks[..n];
         let groups = l.clusters.len();
         let g = &self.group_lanes[i];
-        if groups <= 8 {
+        if groups <= 4 {
+            self.group_masks::<4>(l, g, pose, pad, &cands[..n], masks);
+        } else if groups <= 8 {
             self.group_masks::<8>(l, g, pose, pad, &cands[..n], masks);
+        } else if groups <= 12 {
+            self.group_masks::<12>(l, g, pose, pad, &cands[..n], masks);
         } else if groups <= 16 {
             self.group_masks::<16>(l, g, pose, pad, &cands[..n], masks);
+        } else if groups <= 20 {
+            self.group_masks::<20>(l, g, pose, pad, &cands[..n], masks);
         } else if groups <= 24 {
             self.group_masks::<24>(l, g, pose, pad, &cands[..n], masks);
         } else if groups <= GROUP_LANES {
