@@ -217,6 +217,11 @@ pub struct CheckScratch {
     lane_batches: u64,
     /// Every pose one configuration at a time (the reference for the lanes, in tests).
     scalar_only: bool,
+    /// Where (the fraction of the motion) the last motion refused for a collision had a
+    /// configuration in collision.
+    refused_at: Option<f64>,
+    /// Motions refused at that place so far.
+    hint_refusals: u64,
 }
 
 /// Most shapes kept in a [`Near`] list.
@@ -1679,8 +1684,9 @@ impl Checker {
         })
     }
 
-    /// [`Checker::motion_valid_at`], or [`Checker::motion_valid_to_valid`] when `b_valid`
-    /// (the thread's own buffers).
+    /// [`Checker::motion_valid_at`], or [`Checker::motion_valid_hinted`] when `b_valid`
+    /// (the thread's own buffers), with the place where the thread's last refused motion
+    /// collided tested first (see [`Checker::motion_valid_hinted`]; the same answers).
     pub(crate) fn motion_valid_at_ends(
         &self,
         a: &[f64],
@@ -1688,14 +1694,15 @@ impl Checker {
         samples_per_radian: f64,
         b_valid: bool,
     ) -> bool {
-        if !b_valid {
+        if !self.motion_is_proven() {
             return self.motion_valid_at(a, b, samples_per_radian);
         }
+        let test = |scratch: &mut CheckScratch| {
+            self.motion_swept(a, b, samples_per_radian, scratch, true, b_valid, true)
+        };
         SCRATCH.with(|cell| match cell.try_borrow_mut() {
-            Ok(mut guard) => self.motion_valid_to_valid(a, b, samples_per_radian, &mut guard),
-            Err(_) => {
-                self.motion_valid_to_valid(a, b, samples_per_radian, &mut CheckScratch::default())
-            }
+            Ok(mut guard) => test(&mut guard),
+            Err(_) => test(&mut CheckScratch::default()),
         })
     }
 
@@ -1711,15 +1718,18 @@ impl Checker {
         if !self.motion_is_proven() {
             return self.motion_valid_sampled_with(a, b, samples_per_radian, scratch);
         }
-        self.motion_swept(a, b, samples_per_radian, scratch, true, false)
+        self.motion_swept(a, b, samples_per_radian, scratch, true, false, false)
     }
 
     /// [`Checker::motion_valid_with`] for a motion whose end `b` is known to pass
     /// [`Checker::is_valid`] (a waypoint of a valid path, a point on one of its motions, a node
-    /// of a tree): the swept test skips its first, ungrown test of `b` (the halving proves `b`
-    /// free with the rest of the motion), and gives the same answer.
+    /// of a tree), with the same answer: the swept test skips its first, ungrown test of `b`
+    /// (the halving proves `b` free with the rest of the motion), and first tests the
+    /// configuration at the fraction of the motion where the last motion refused with these
+    /// buffers had one in collision (motions tried one after another often collide at the same
+    /// place; a motion with a configuration in collision is never accepted).
     #[must_use]
-    pub(crate) fn motion_valid_to_valid(
+    pub(crate) fn motion_valid_hinted(
         &self,
         a: &[f64],
         b: &[f64],
@@ -1729,13 +1739,15 @@ impl Checker {
         if !self.motion_is_proven() {
             return self.motion_valid_sampled_with(a, b, samples_per_radian, scratch);
         }
-        self.motion_swept(a, b, samples_per_radian, scratch, true, true)
+        self.motion_swept(a, b, samples_per_radian, scratch, true, true, true)
     }
 
     /// The swept test of [`Checker::motion_valid_with`]; `halving` chooses intervals halved
     /// from the whole motion down (used whenever every part fits a [`Parts`] set and nothing is
     /// attached) over the uniform intervals of the resolution, split further where needed;
-    /// `b_valid` skips the first test of `b` (which the caller knows to pass).
+    /// `b_valid` skips the first test of `b` (which the caller knows to pass); `hinted` tests
+    /// the configuration where the last refused motion collided first.
+    #[allow(clippy::too_many_arguments)]
     fn motion_swept(
         &self,
         a: &[f64],
@@ -1744,6 +1756,7 @@ impl Checker {
         scratch: &mut CheckScratch,
         halving: bool,
         b_valid: bool,
+        hinted: bool,
     ) -> bool {
         let dof = self.dof();
         if a.len() != dof
@@ -1771,23 +1784,34 @@ impl Checker {
             lane_poses,
             lane_batches,
             scalar_only,
+            refused_at,
+            hint_refusals,
         } = scratch;
+        let lerp = |q: &mut Vec<f64>, t: f64| {
+            for d in 0..dof {
+                q[d] = a[d] + (b[d] - a[d]) * t;
+            }
+        };
+        q.resize(dof, 0.0);
+        // Where the last refused motion collided, without growth: a configuration of the
+        // motion in collision refuses it (no proof covers one).
+        if let Some(t) = refused_at.filter(|t| hinted && *t > 0.0 && *t < 1.0) {
+            lerp(q, t);
+            if !self.poses_in(q, chain, poses, |p| self.free(p)) {
+                *hint_refusals += 1;
+                return false;
+            }
+        }
         // The end first, without growth (where a step most often fails), before the motion's
         // paddings are worked out.
         if !b_valid && !self.poses_in(b, chain, poses, |p| self.free(p)) {
             return false;
         }
         self.motion_pads(a, b, pads);
-        q.resize(dof, 0.0);
         pending.clear();
         let all = Parts {
             links: u64::MAX,
             pairs: u64::MAX,
-        };
-        let lerp = |q: &mut Vec<f64>, t: f64| {
-            for d in 0..dof {
-                q[d] = a[d] + (b[d] - a[d]) * t;
-            }
         };
         if halving
             && self.attached.is_empty()
@@ -1872,7 +1896,10 @@ impl Checker {
                     })
                 };
                 match outcome {
-                    None => return false,
+                    None => {
+                        *refused_at = Some(tm);
+                        return false;
+                    }
                     Some(left) if left.links == 0 && left.pairs == 0 => {}
                     Some(left) => {
                         if pads.max * w <= MIN_PAD {
@@ -2459,8 +2486,8 @@ mod tests {
                 .zip(chain.lower().iter().zip(chain.upper()))
                 .map(|(x, (l, u))| (x + size * (rng.random::<f64>() - 0.5)).clamp(*l, *u))
                 .collect();
-            let halved = c.motion_swept(&a, &b, 32.0, &mut scratch, true, false);
-            let uniform = c.motion_swept(&a, &b, 32.0, &mut scratch, false, false);
+            let halved = c.motion_swept(&a, &b, 32.0, &mut scratch, true, false, false);
+            let uniform = c.motion_swept(&a, &b, 32.0, &mut scratch, false, false, false);
             agree += usize::from(halved == uniform);
             if halved {
                 accepted += 1;
@@ -2546,6 +2573,47 @@ mod tests {
         }
         assert_eq!(one.lane_batches, 0);
         assert!(lanes.lane_batches > 100, "{}", lanes.lane_batches);
+        assert!(accepted > 50 && refused > 50, "{accepted} / {refused}");
+    }
+
+    #[test]
+    fn motions_tested_where_the_last_one_collided_first_get_the_same_answers() {
+        let c = Checker::new(cluttered(), RobotCollision::panda().expect("panda"));
+        let chain = c.robot.chain().clone();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(31);
+        let mut hinted = CheckScratch::default();
+        let mut plain = CheckScratch::default();
+        let (mut accepted, mut refused) = (0, 0);
+        let mut a: Vec<f64> = chain.random_configuration(&mut rng);
+        let mut total = 0;
+        while total < 800 {
+            // Motions from nearby starts, as a search or a simplifier tries them.
+            if !c.is_valid(&a) || rng.random::<f64>() < 0.1 {
+                a = chain.random_configuration(&mut rng);
+                continue;
+            }
+            let size = 0.3 + 3.0 * rng.random::<f64>();
+            let b: Vec<f64> = a
+                .iter()
+                .zip(chain.lower().iter().zip(chain.upper()))
+                .map(|(x, (l, u))| (x + size * (rng.random::<f64>() - 0.5)).clamp(*l, *u))
+                .collect();
+            if !c.is_valid(&b) {
+                continue;
+            }
+            total += 1;
+            let got = c.motion_valid_hinted(&a, &b, 32.0, &mut hinted);
+            let want = c.motion_swept(&a, &b, 32.0, &mut plain, true, false, false);
+            assert_eq!(got, want, "{a:?} -> {b:?}");
+            if got {
+                accepted += 1;
+                a = b;
+            } else {
+                refused += 1;
+            }
+        }
+        assert_eq!(plain.hint_refusals, 0);
+        assert!(hinted.hint_refusals > 20, "{}", hinted.hint_refusals);
         assert!(accepted > 50 && refused > 50, "{accepted} / {refused}");
     }
 

@@ -75,7 +75,7 @@ fn reduce(
     while i + 2 < path.len() {
         let mut j = path.len() - 1;
         while j > i + 1 {
-            if checker.motion_valid_to_valid(&path[i], &path[j], resolution, scratch) {
+            if checker.motion_valid_hinted(&path[i], &path[j], resolution, scratch) {
                 path.drain(i + 1..j);
                 break;
             }
@@ -136,7 +136,7 @@ pub fn simplify(
             if distance(&a, &b) + MIN_GAIN >= old {
                 continue;
             }
-            if checker.motion_valid_to_valid(&a, &b, res, &mut scratch) {
+            if checker.motion_valid_hinted(&a, &b, res, &mut scratch) {
                 // p[s1 + 1..=s2] becomes [a, b].
                 p.splice(s1 + 1..=s2, [a.clone(), b.clone()]);
                 cum = cumulative(&p);
