@@ -217,11 +217,37 @@ pub struct CheckScratch {
     lane_batches: u64,
     /// Every pose one configuration at a time (the reference for the lanes, in tests).
     scalar_only: bool,
-    /// Where (the fraction of the motion) the last motion refused for a collision had a
-    /// configuration in collision.
-    refused_at: Option<f64>,
+    /// Where (the fractions of their motions) the last [`HINTS`] motions refused for a
+    /// collision had a configuration in collision.
+    refused_at: Hints,
     /// Motions refused at that place so far.
     hint_refusals: u64,
+}
+
+/// Places of collision that [`Hints`] keeps.
+const HINTS: usize = 2;
+
+/// Fractions of a motion where earlier motions collided, the latest (or the latest to collide
+/// again) first.
+#[derive(Debug, Default, Clone, Copy)]
+struct Hints {
+    t: [f64; HINTS],
+    n: usize,
+}
+
+impl Hints {
+    /// Puts `t` first (moving it there when it is held already).
+    fn note(&mut self, t: f64) {
+        let k = self.t[..self.n]
+            .iter()
+            .position(|&x| x == t)
+            .unwrap_or_else(|| {
+                self.n = (self.n + 1).min(HINTS);
+                self.n - 1
+            });
+        self.t.copy_within(..k, 1);
+        self.t[0] = t;
+    }
 }
 
 /// Most shapes kept in a [`Near`] list.
@@ -1685,7 +1711,7 @@ impl Checker {
     }
 
     /// [`Checker::motion_valid_at`], or [`Checker::motion_valid_hinted`] when `b_valid`
-    /// (the thread's own buffers), with the place where the thread's last refused motion
+    /// (the thread's own buffers), with the places where the thread's last refused motions
     /// collided tested first (see [`Checker::motion_valid_hinted`]; the same answers).
     pub(crate) fn motion_valid_at_ends(
         &self,
@@ -1725,9 +1751,10 @@ impl Checker {
     /// [`Checker::is_valid`] (a waypoint of a valid path, a point on one of its motions, a node
     /// of a tree), with the same answer: the swept test skips its first, ungrown test of `b`
     /// (the halving proves `b` free with the rest of the motion), and first tests the
-    /// configuration at the fraction of the motion where the last motion refused with these
-    /// buffers had one in collision (motions tried one after another often collide at the same
-    /// place; a motion with a configuration in collision is never accepted).
+    /// configurations at the fractions of the motion where the last two motions refused with
+    /// these buffers had one in collision (motions tried one after another often collide at the
+    /// same place; a motion with a configuration in collision is never accepted). On the
+    /// MotionBenchMaker Panda problems two places saved more than one, three or more less.
     #[must_use]
     pub(crate) fn motion_valid_hinted(
         &self,
@@ -1746,7 +1773,7 @@ impl Checker {
     /// from the whole motion down (used whenever every part fits a [`Parts`] set and nothing is
     /// attached) over the uniform intervals of the resolution, split further where needed;
     /// `b_valid` skips the first test of `b` (which the caller knows to pass); `hinted` tests
-    /// the configuration where the last refused motion collided first.
+    /// the configurations where the last refused motions collided first.
     #[allow(clippy::too_many_arguments)]
     fn motion_swept(
         &self,
@@ -1793,11 +1820,16 @@ impl Checker {
             }
         };
         q.resize(dof, 0.0);
-        // Where the last refused motion collided, without growth: a configuration of the
+        // Where the last refused motions collided, without growth: a configuration of the
         // motion in collision refuses it (no proof covers one).
-        if let Some(t) = refused_at.filter(|t| hinted && *t > 0.0 && *t < 1.0) {
+        for k in 0..refused_at.n {
+            let t = refused_at.t[k];
+            if !(hinted && t > 0.0 && t < 1.0) {
+                continue;
+            }
             lerp(q, t);
             if !self.poses_in(q, chain, poses, |p| self.free(p)) {
+                refused_at.note(t);
                 *hint_refusals += 1;
                 return false;
             }
@@ -1897,7 +1929,7 @@ impl Checker {
                 };
                 match outcome {
                     None => {
-                        *refused_at = Some(tm);
+                        refused_at.note(tm);
                         return false;
                     }
                     Some(left) if left.links == 0 && left.pairs == 0 => {}
