@@ -224,29 +224,45 @@ pub struct CheckScratch {
     hint_refusals: u64,
 }
 
-/// Places of collision that [`Hints`] keeps.
-const HINTS: usize = 2;
+/// Places of collision that [`Hints`] keeps (see [`Checker::motion_valid_hinted`]).
+const HINTS: usize = 4;
 
-/// Fractions of a motion where earlier motions collided, the latest (or the latest to collide
-/// again) first.
-#[derive(Debug, Default, Clone, Copy)]
+/// A part of the robot found in collision: a geometry link against the world, or a self pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Part {
+    Link(usize),
+    Pair(usize),
+}
+
+/// Fractions of a motion where earlier motions collided and the parts that did, the latest (or
+/// the latest to collide again) first.
+#[derive(Debug, Clone, Copy)]
 struct Hints {
-    t: [f64; HINTS],
+    at: [(f64, Part); HINTS],
     n: usize,
 }
 
+impl Default for Hints {
+    fn default() -> Self {
+        Self {
+            at: [(0.0, Part::Link(0)); HINTS],
+            n: 0,
+        }
+    }
+}
+
 impl Hints {
-    /// Puts `t` first (moving it there when it is held already).
-    fn note(&mut self, t: f64) {
-        let k = self.t[..self.n]
+    /// Puts `(t, part)` first (moving it there when it is held already).
+    fn note(&mut self, t: f64, part: Part) {
+        let k = self.at[..self.n]
             .iter()
-            .position(|&x| x == t)
+            .position(|&(x, p)| x == t && p == part)
             .unwrap_or_else(|| {
                 self.n = (self.n + 1).min(HINTS);
                 self.n - 1
             });
-        self.t.copy_within(..k, 1);
-        self.t[0] = t;
+        self.at.copy_within(..k, 1);
+        self.at[0] = (t, part);
     }
 }
 
@@ -1750,11 +1766,12 @@ impl Checker {
     /// [`Checker::motion_valid_with`] for a motion whose end `b` is known to pass
     /// [`Checker::is_valid`] (a waypoint of a valid path, a point on one of its motions, a node
     /// of a tree), with the same answer: the swept test skips its first, ungrown test of `b`
-    /// (the halving proves `b` free with the rest of the motion), and first tests the
-    /// configurations at the fractions of the motion where the last two motions refused with
-    /// these buffers had one in collision (motions tried one after another often collide at the
-    /// same place; a motion with a configuration in collision is never accepted). On the
-    /// MotionBenchMaker Panda problems two places saved more than one, three or more less.
+    /// (the halving proves `b` free with the rest of the motion), and first tests, at the
+    /// fractions of the motion where the last [`HINTS`] motions refused with these buffers had a
+    /// configuration in collision, the part (a link against the world, or a self pair) that
+    /// collided there (motions tried one after another often collide at the same place; a
+    /// motion with a configuration in collision is never accepted). On the MotionBenchMaker
+    /// Panda problems four places saved the most (two and six less, eight lesser still).
     #[must_use]
     pub(crate) fn motion_valid_hinted(
         &self,
@@ -1820,16 +1837,16 @@ impl Checker {
             }
         };
         q.resize(dof, 0.0);
-        // Where the last refused motions collided, without growth: a configuration of the
-        // motion in collision refuses it (no proof covers one).
+        // Where the last refused motions collided, the part that collided there, without
+        // growth: a configuration of the motion in collision refuses it (no proof covers one).
         for k in 0..refused_at.n {
-            let t = refused_at.t[k];
+            let (t, part) = refused_at.at[k];
             if !(hinted && t > 0.0 && t < 1.0) {
                 continue;
             }
             lerp(q, t);
-            if !self.poses_in(q, chain, poses, |p| self.free(p)) {
-                refused_at.note(t);
+            if self.poses_in(q, chain, poses, |p| self.part_hits(p, part)) {
+                refused_at.note(t, part);
                 *hint_refusals += 1;
                 return false;
             }
@@ -1928,12 +1945,12 @@ impl Checker {
                     })
                 };
                 match outcome {
-                    None => {
-                        refused_at.note(tm);
+                    Err(part) => {
+                        refused_at.note(tm, part);
                         return false;
                     }
-                    Some(left) if left.links == 0 && left.pairs == 0 => {}
-                    Some(left) => {
+                    Ok(left) if left.links == 0 && left.pairs == 0 => {}
+                    Ok(left) => {
                         if pads.max * w <= MIN_PAD {
                             return false;
                         }
@@ -2052,7 +2069,7 @@ impl Checker {
         on: Parts,
         near: &[Near],
         fresh: &mut [Near],
-    ) -> Option<Parts> {
+    ) -> std::result::Result<Parts, Part> {
         let tight_ok = pads.tail.len() == self.axes.len() * self.robot.links.len();
         let coarse_above = COARSE_ABOVE;
         let ax = std::cell::OnceCell::new();
@@ -2101,7 +2118,7 @@ impl Checker {
                     .link_world_upto(i, pose, 0.0, || 0.0, f32::INFINITY, among, None)
                     .is_some()
                 {
-                    return None;
+                    return Err(Part::Link(i));
                 }
                 left.links |= 1 << i;
             }
@@ -2142,12 +2159,26 @@ impl Checker {
             };
             if hit {
                 if self.links_touch(i, j, poses, 0.0) {
-                    return None;
+                    return Err(Part::Pair(k));
                 }
                 left.pairs |= 1 << k;
             }
         }
-        Some(left)
+        Ok(left)
+    }
+
+    /// Whether `part` is in collision (ungrown) at chain-link poses `poses`: the test
+    /// [`Checker::free`] makes of it, so a hit means the configuration is not free.
+    fn part_hits(&self, poses: &[Pose32], part: Part) -> bool {
+        match part {
+            Part::Link(i) => self
+                .link_world(i, &poses[self.robot.links[i].chain_link], 0.0)
+                .is_some(),
+            Part::Pair(k) => {
+                let (i, j) = self.self_pairs[k];
+                self.links_touch(i as usize, j as usize, poses, 0.0)
+            }
+        }
     }
 
     /// Whether `on` holds no part to test (attached objects are always tested).
