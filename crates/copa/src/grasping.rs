@@ -310,6 +310,7 @@ pub fn task_oriented_grasp<V: Vlm>(
             selection = filter(&candidates);
         }
     }
+    square_to_slender_part(&candidates, &mut selection, &view.cloud, &part_mask);
     let part_name = format!("object {object}, part {part}");
     let Some(best) = selection.best else {
         return Err(PipelineError::NoGrasp {
@@ -350,6 +351,49 @@ pub fn task_oriented_grasp<V: Vlm>(
         objects,
         parts: object_parts,
     })
+}
+
+/// For a slender part (its points' principal spread at least three times the next), the kept
+/// grasps ranked by score times the squared cosine of how far their closing axis leans from
+/// square across the part's axis: a grip askew to a stem or a handle squares the part up
+/// between the fingers, turning it in the hand. Other parts keep the order by score.
+fn square_to_slender_part(
+    candidates: &[Grasp],
+    selection: &mut copa_perception::grasp::GraspSelection,
+    cloud: &copa_geom::cloud::OrganizedCloud,
+    part: &Mask,
+) {
+    let pts: Vec<Vector3<f64>> = cloud
+        .points()
+        .iter()
+        .zip(part.data())
+        .filter(|(p, m)| **m && p.x.is_finite() && p.y.is_finite() && p.z.is_finite())
+        .map(|(p, _)| p.coords)
+        .collect();
+    if pts.len() < 10 || selection.kept.len() < 2 {
+        return;
+    }
+    let mean = pts.iter().sum::<Vector3<f64>>() / pts.len() as f64;
+    let cov = pts
+        .iter()
+        .map(|p| (p - mean) * (p - mean).transpose())
+        .sum::<nalgebra::Matrix3<f64>>()
+        / pts.len() as f64;
+    let eig = nalgebra::SymmetricEigen::new(cov);
+    let mut order = [0, 1, 2];
+    order.sort_by(|&i, &j| eig.eigenvalues[j].total_cmp(&eig.eigenvalues[i]));
+    if eig.eigenvalues[order[0]] < 9.0 * eig.eigenvalues[order[1]] {
+        return;
+    }
+    let axis = eig.eigenvectors.column(order[0]).into_owned();
+    let square = |i: usize| {
+        let c = candidates[i].closing().dot(&axis);
+        candidates[i].score * (1.0 - c * c)
+    };
+    selection
+        .kept
+        .sort_by(|&i, &j| square(j).total_cmp(&square(i)));
+    selection.best = selection.kept.first().copied();
 }
 
 /// Asks which part to grasp on a part-level image (written to the trace as `file`); the chosen
@@ -424,6 +468,55 @@ pub(crate) fn missing_mark(stage: Stage, n: usize) -> PipelineError {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn grasps_square_across_a_slender_part_rank_above_askew_ones() {
+        use copa_geom::cloud::OrganizedCloud;
+        use copa_perception::grasp::GraspSelection;
+        use nalgebra::{Point3, UnitQuaternion};
+        // A stem along world x (20 cm by 1.6 cm), a 40 x 4 grid of points, all of the part.
+        let (w, h) = (40, 4);
+        let pts: Vec<Point3<f64>> = (0..w * h)
+            .map(|i| Point3::new(0.4 + 0.005 * (i % w) as f64, 0.004 * (i / w) as f64, 0.05))
+            .collect();
+        let cloud = OrganizedCloud::from_points(w, h, pts).expect("cloud");
+        let part = Mask::from_fn(w, h, |_, _| true);
+        // Top-down grasps closing along world y turned about the vertical by `deg`.
+        let grasp = |deg: f64, score: f64| {
+            let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+            let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), deg.to_radians());
+            Grasp {
+                world_from_hand: Isometry3::from_parts(
+                    Translation3::new(0.45, 0.006, 0.05),
+                    turn * down,
+                ),
+                width: 0.03,
+                score,
+                object_id: None,
+            }
+        };
+        // By score alone the askew grasp leads; square across the stem, the square one wins
+        // (0.8 * cos^2 25deg = 0.66 < 0.7) and the order of the rest follows the same rule.
+        let candidates = vec![grasp(25.0, 0.8), grasp(0.0, 0.7), grasp(60.0, 0.75)];
+        let mut sel = GraspSelection {
+            kept: vec![0, 1, 2],
+            dilations: 0,
+            best: Some(0),
+        };
+        square_to_slender_part(&candidates, &mut sel, &cloud, &part);
+        assert_eq!(sel.kept, vec![1, 0, 2]);
+        assert_eq!(sel.best, Some(1));
+        // A part as wide as it is long keeps the order by score.
+        let square = Mask::from_fn(w, h, |u, _| u < 4);
+        let mut sel = GraspSelection {
+            kept: vec![0, 1, 2],
+            dilations: 0,
+            best: Some(0),
+        };
+        square_to_slender_part(&candidates, &mut sel, &cloud, &square);
+        assert_eq!(sel.kept, vec![0, 1, 2]);
+        assert_eq!(sel.best, Some(0));
+    }
 
     #[test]
     fn a_side_grasp_backs_off_and_a_top_grasp_lifts() {
