@@ -95,6 +95,15 @@ def test_glasses_gripped_across_frame_and_lens_stay_in_the_fingers():
     assert o.success, f"glasses: {o.stage}: {o.message}"
 
 
+def test_a_stem_gripped_beside_its_blossom_is_gripped_square_and_goes_in():
+    _skip_without_pipeline("test_a_stem_gripped_beside_its_blossom_is_gripped_square_and_goes_in")
+    # Variation 4's best grasp by score closes askew to the stem beside the blossom (the
+    # neighbourhood's principal axes lean toward it): the stem squared up and turned in the
+    # fingers, and missed the vase. Grasps on a slender part rank by how square they close.
+    o = run_episode("flower", 4, "copa")
+    assert o.success, f"flower: {o.stage}: {o.message}"
+
+
 def test_an_episode_grounded_on_the_view_after_the_grasp_succeeds():
     _skip_without_pipeline("test_an_episode_grounded_on_the_view_after_the_grasp_succeeds")
     # The book's motion grounded on O1 (the hand's measured pose) rather than on O0.
