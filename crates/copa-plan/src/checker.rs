@@ -2529,6 +2529,19 @@ mod tests {
         w
     }
 
+    /// `a` moved by up to `size / 2` per joint, uniformly, within the joint limits.
+    fn nearby(
+        chain: &copa_robot::Chain,
+        a: &[f64],
+        size: f64,
+        rng: &mut rand_pcg::Pcg64Mcg,
+    ) -> Vec<f64> {
+        a.iter()
+            .zip(chain.lower().iter().zip(chain.upper()))
+            .map(|(x, (l, u))| (x + size * (rng.random::<f64>() - 0.5)).clamp(*l, *u))
+            .collect()
+    }
+
     #[test]
     fn halved_motion_tests_agree_with_uniform_intervals_and_hold_between_samples() {
         let c = Checker::new(cluttered(), RobotCollision::panda().expect("panda"));
@@ -2544,11 +2557,7 @@ mod tests {
             }
             total += 1;
             let size = 0.05 + 1.2 * rng.random::<f64>();
-            let b: Vec<f64> = a
-                .iter()
-                .zip(chain.lower().iter().zip(chain.upper()))
-                .map(|(x, (l, u))| (x + size * (rng.random::<f64>() - 0.5)).clamp(*l, *u))
-                .collect();
+            let b = nearby(&chain, &a, size, &mut rng);
             let halved = c.motion_swept(&a, &b, 32.0, &mut scratch, true, false, false);
             let uniform = c.motion_swept(&a, &b, 32.0, &mut scratch, false, false, false);
             agree += usize::from(halved == uniform);
@@ -2619,11 +2628,7 @@ mod tests {
             }
             total += 1;
             let size = 0.05 + 2.5 * rng.random::<f64>();
-            let b: Vec<f64> = a
-                .iter()
-                .zip(chain.lower().iter().zip(chain.upper()))
-                .map(|(x, (l, u))| (x + size * (rng.random::<f64>() - 0.5)).clamp(*l, *u))
-                .collect();
+            let b = nearby(&chain, &a, size, &mut rng);
             let got = c.motion_valid_with(&a, &b, 32.0, &mut lanes);
             let want = c.motion_valid_with(&a, &b, 32.0, &mut one);
             assert_eq!(got, want, "{a:?} -> {b:?}");
@@ -2656,11 +2661,7 @@ mod tests {
                 continue;
             }
             let size = 0.3 + 3.0 * rng.random::<f64>();
-            let b: Vec<f64> = a
-                .iter()
-                .zip(chain.lower().iter().zip(chain.upper()))
-                .map(|(x, (l, u))| (x + size * (rng.random::<f64>() - 0.5)).clamp(*l, *u))
-                .collect();
+            let b = nearby(&chain, &a, size, &mut rng);
             if !c.is_valid(&b) {
                 continue;
             }
