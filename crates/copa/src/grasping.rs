@@ -498,21 +498,18 @@ mod tests {
         // By score alone the askew grasp leads; square across the stem, the square one wins
         // (0.8 * cos^2 25deg = 0.66 < 0.7) and the order of the rest follows the same rule.
         let candidates = vec![grasp(25.0, 0.8), grasp(0.0, 0.7), grasp(60.0, 0.75)];
-        let mut sel = GraspSelection {
+        let by_score = || GraspSelection {
             kept: vec![0, 1, 2],
             dilations: 0,
             best: Some(0),
         };
+        let mut sel = by_score();
         square_to_slender_part(&candidates, &mut sel, &cloud, &part);
         assert_eq!(sel.kept, vec![1, 0, 2]);
         assert_eq!(sel.best, Some(1));
         // A part as wide as it is long keeps the order by score.
         let square = Mask::from_fn(w, h, |u, _| u < 4);
-        let mut sel = GraspSelection {
-            kept: vec![0, 1, 2],
-            dilations: 0,
-            best: Some(0),
-        };
+        let mut sel = by_score();
         square_to_slender_part(&candidates, &mut sel, &cloud, &square);
         assert_eq!(sel.kept, vec![0, 1, 2]);
         assert_eq!(sel.best, Some(0));

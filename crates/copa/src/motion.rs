@@ -725,14 +725,19 @@ fn held_vector(
 
 /// Whether `p` projects onto the middle third of the segment from `tail` to `tip`.
 fn beside_middle(tail: &Point3<f64>, tip: &Point3<f64>, p: &Point3<f64>) -> bool {
+    (1.0 / 3.0..=2.0 / 3.0).contains(&fraction_along(tail, tip, p))
+}
+
+/// Where `p` projects on the line from `tail` (0) to `tip` (1); the middle, 0.5, for a segment
+/// of no length.
+fn fraction_along(tail: &Point3<f64>, tip: &Point3<f64>, p: &Point3<f64>) -> f64 {
     let along = tip - tail;
     let len2 = along.norm_squared();
-    let t = if len2 > 0.0 {
+    if len2 > 0.0 {
         (p - tail).dot(&along) / len2
     } else {
         0.5
-    };
-    (1.0 / 3.0..=2.0 / 3.0).contains(&t)
+    }
 }
 
 /// A vector element turned end for end (a surface as it is).
@@ -760,13 +765,10 @@ fn reversed(element: PartElement) -> PartElement {
 /// free end a tool works with (a stick's end). Held nearer the middle, it keeps pointing away
 /// from the robot. Surfaces are returned as they are.
 fn pointing_away(element: PartElement, hand: &Point3<f64>) -> PartElement {
-    let near_tip = |tail: &Point3<f64>, tip: &Point3<f64>| {
-        let along = tip - tail;
-        let len2 = along.norm_squared();
-        len2 > 0.0 && (hand - tail).dot(&along) / len2 > 2.0 / 3.0
-    };
     match element {
-        PartElement::Vector { tail, tip, .. } if near_tip(&tail, &tip) => reversed(element),
+        PartElement::Vector { tail, tip, .. } if fraction_along(&tail, &tip, hand) > 2.0 / 3.0 => {
+            reversed(element)
+        }
         other => other,
     }
 }
