@@ -314,6 +314,12 @@ struct Pads {
     /// Per geometry link and moving path joint, the joint's share of the link's loose padding
     /// (the same layout).
     share: Vec<f32>,
+    /// Per moving path joint, its signed motion over the whole motion (empty when a moving
+    /// joint is prismatic or there are more than [`AXES_AT`]: the velocity bound is not used).
+    signed: Vec<f32>,
+    /// Per geometry link, half a bound on the acceleration of its points along the motion
+    /// (metres per unit of the motion's parameter squared); see [`Checker::tight_pad_at`].
+    accel: Vec<f32>,
 }
 
 /// A set of parts to test: bit `i` of `links` for geometry link `i`, bit `k` of `pairs` for
@@ -500,6 +506,8 @@ struct JointAxis {
     axis: [f32; 3],
     var: usize,
     mult: f32,
+    /// The signed multiplier (`mult` is its magnitude).
+    sign: f32,
     revolute: bool,
 }
 
@@ -812,6 +820,7 @@ impl Checker {
                         axis: [a[0] as f32, a[1] as f32, a[2] as f32],
                         var,
                         mult: mult as f32,
+                        sign: m.signs.get(path).copied().unwrap_or(0.0) as f32,
                         revolute: !prismatic,
                     })
                 })
@@ -2295,6 +2304,41 @@ impl Checker {
             }
         }
         debug_assert_eq!(pads.tail.len(), na * self.robot.links.len());
+        pads.signed.clear();
+        pads.accel.clear();
+        if na <= AXES_AT && self.axes.iter().all(|j| j.revolute) {
+            pads.signed.extend(
+                self.axes
+                    .iter()
+                    .map(|j| ((b[j.var] - a[j.var]) as f32) * j.sign),
+            );
+            // With the joints moving at constant rates, a point p of a link (within `R_k` of
+            // joint k's origin o_k) has velocity v = sum_k dq_k z_k x (p - o_k) and
+            // acceleration sum_j dq_j (z_j' x (p - o_j) + z_j x (v - o_j')), where
+            // |z_j'| <= S_j (the sum of |dq_k| over the joints before j) and
+            // |v - o_j'| <= S_j R_j + sum_{k >= j} |dq_k| R_k.
+            for l in &self.robot.links {
+                // Per joint before the link: its motion and R (the link's bound by joint, which
+                // carries the joint's multiplier, divided by it).
+                let upto = self.axes.iter().take_while(|j| j.path < l.chain_link);
+                let term = |j: &JointAxis| {
+                    let by = l.sweep_by_joint.get(j.path).copied();
+                    let m = f64::from(j.mult);
+                    let r = by.filter(|_| m > 0.0).map_or(f64::INFINITY, |c| c / m);
+                    ((b[j.var] - a[j.var]).abs() * m, r)
+                };
+                let (mut before, mut acc) = (0.0f64, 0.0f64);
+                for (k, j) in upto.clone().enumerate() {
+                    let (d, r) = term(j);
+                    let after: f64 = upto.clone().skip(k).map(|x| term(x).0 * term(x).1).sum();
+                    acc += d * (2.0 * before * r + after);
+                    before += d;
+                }
+                // An unknown R (0 times infinity) leaves the bound by joints alone.
+                let acc = if acc.is_nan() { f64::INFINITY } else { acc };
+                pads.accel.push(((0.5 * acc) as f32) * (1.0 + 1e-5) + 1e-9);
+            }
+        }
         pads.max = pads
             .link
             .iter()
@@ -2366,6 +2410,30 @@ impl Checker {
             *d = axis_dist([a[0][k], a[1][k], a[2][k]], [o[0][k], o[1][k], o[2][k]]);
         }
         let mut sum = 0.0f32;
+        // The velocity bound (links against the world): the bound centre's velocity and the
+        // link's angular velocity at the middle, per unit of the motion's parameter, lane by lane.
+        let vector = from == 0 && pads.signed.len() == na && pads.accel.len() > i;
+        let (mut v, mut om) = ([0.0f32; 3], [0.0f32; 3]);
+        if vector {
+            for (k, j) in self.axes.iter().enumerate() {
+                if j.path >= l.chain_link {
+                    break;
+                }
+                let s = pads.signed[k];
+                let z = [ax.dir[0][k], ax.dir[1][k], ax.dir[2][k]];
+                let r = [
+                    c[0] - ax.origin[0][k],
+                    c[1] - ax.origin[1][k],
+                    c[2] - ax.origin[2][k],
+                ];
+                v[0] += s * (z[1] * r[2] - z[2] * r[1]);
+                v[1] += s * (z[2] * r[0] - z[0] * r[2]);
+                v[2] += s * (z[0] * r[1] - z[1] * r[0]);
+                for a in 0..3 {
+                    om[a] += s * z[a];
+                }
+            }
+        }
         for (k, j) in self.axes.iter().enumerate() {
             if j.path >= l.chain_link {
                 break;
@@ -2388,7 +2456,17 @@ impl Checker {
             };
             sum += here.min(share[k]);
         }
-        0.5 * w * sum * (1.0 + 1e-5) + 1e-7
+        let by_joints = 0.5 * w * sum * (1.0 + 1e-5) + 1e-7;
+        if !vector {
+            return by_joints;
+        }
+        // Over half the interval, h, a point moves by at most h |v_p| + h^2 / 2 max|a|, with
+        // |v_p| <= |v| + |om| spread (rounding covered by the relative and absolute margins).
+        let norm = |x: [f32; 3]| (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
+        let h = 0.5 * w;
+        let speed = (norm(v) + norm(om) * l.spread) * (1.0 + 1e-4) + 1e-5;
+        let by_velocity = (h * speed + h * h * pads.accel[i]) * (1.0 + 1e-5) + 1e-7;
+        by_joints.min(by_velocity)
     }
 
     /// The sampled motion test (the behaviour of earlier versions): `b` and
@@ -2621,7 +2699,7 @@ mod tests {
         };
         let (mut accepted, mut refused) = (0, 0);
         let mut total = 0;
-        while total < 600 {
+        while total < 900 {
             let a: Vec<f64> = chain.random_configuration(&mut rng);
             if !c.is_valid(&a) {
                 continue;
@@ -2787,5 +2865,77 @@ mod tests {
         // improves on the loose one.
         assert!(tightest > 0.1, "{tightest}");
         assert!(tight_gain > 1.2, "{tight_gain}");
+    }
+
+    #[test]
+    fn velocity_growth_bounds_cover_how_far_spheres_move_within_intervals() {
+        let c = Checker::new(World::new(), RobotCollision::panda().expect("panda"));
+        let chain = c.robot.chain().clone();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(41);
+        let (mut pads, mut by_joints) = (Pads::default(), Pads::default());
+        let (mut tested, mut won, mut tightest, mut best_gain) = (0, 0, 0.0f64, 0.0f64);
+        for trial in 0..300 {
+            let a: Vec<f64> = chain.random_configuration(&mut rng);
+            let size = 10f64.powf(-2.0 + 2.4 * rng.random::<f64>());
+            let b: Vec<f64> = a
+                .iter()
+                .map(|x| x + size * (rng.random::<f64>() - 0.5))
+                .collect();
+            c.motion_pads(&a, &b, &mut pads);
+            assert_eq!(pads.signed.len(), c.axes.len());
+            // The same pads without the velocity bound: the bound by joints alone.
+            by_joints.clone_from(&pads);
+            by_joints.signed.clear();
+            // An interval from the whole motion down to a thousandth of it.
+            let w = 10f64.powf(-3.0 * rng.random::<f64>());
+            let t0 = (1.0 - w) * rng.random::<f64>();
+            let (t1, tm) = (t0 + w, t0 + 0.5 * w);
+            let wf = width(t0, t1);
+            let mid = lerp(&a, &b, tm);
+            let at_mid = centres(&c, &mid);
+            let (mut chain_mid, mut p32) = (Vec::new(), Vec::new());
+            let (pad, plain): (Vec<f32>, Vec<f32>) =
+                c.poses_in(&mid, &mut chain_mid, &mut p32, |p| {
+                    let ax = c.axes_at(p);
+                    (0..c.robot.links.len())
+                        .map(|i| {
+                            (
+                                c.tight_pad_at(i, p, &pads, wf, 0, &ax),
+                                c.tight_pad_at(i, p, &by_joints, wf, 0, &ax),
+                            )
+                        })
+                        .unzip()
+                });
+            for k in 0..=16 {
+                let q = lerp(&a, &b, t0 + w * f64::from(k) / 16.0);
+                let here = centres(&c, &q);
+                for (i, l) in c.robot.links.iter().enumerate() {
+                    if c.is_static[i] {
+                        continue;
+                    }
+                    let moved = here[i]
+                        .iter()
+                        .zip(&at_mid[i])
+                        .map(|(x, y)| (x - y).norm())
+                        .fold(0.0, f64::max);
+                    let (g, j) = (f64::from(pad[i]), f64::from(plain[i]));
+                    assert!(moved <= g, "trial {trial} {}: {moved} > {g}", l.name);
+                    assert!(g <= j, "trial {trial} {}: {g} > {j}", l.name);
+                    if k == 0 {
+                        tested += 1;
+                        if g < j {
+                            won += 1;
+                        }
+                        best_gain = best_gain.max(j / g);
+                    }
+                    tightest = tightest.max(moved / g);
+                }
+            }
+        }
+        // The velocity bound is tighter for most links, by a factor of two or more somewhere,
+        // and is reached within a factor of two.
+        assert!(won * 2 > tested, "{won} of {tested}");
+        assert!(best_gain > 2.0, "{best_gain}");
+        assert!(tightest > 0.5, "{tightest}");
     }
 }

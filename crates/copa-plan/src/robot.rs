@@ -65,6 +65,9 @@ pub(crate) struct SweepModel {
     /// Chain variables driving each moving joint of the path, with `|multiplier|`, and whether
     /// the joint is prismatic; `None` for fixed joints.
     pub joints: Vec<Option<(usize, f64, bool)>>,
+    /// The signed multiplier of each moving path joint (1 unless it mimics another; 0 for
+    /// fixed joints): the joint moves by it times its variable's motion.
+    pub signs: Vec<f64>,
     /// Unit axis of each path joint in its child link's frame (the chain link after it).
     pub axes: Vec<[f64; 3]>,
     /// Origin of each path joint (a point on its axis) in the root frame at the reference
@@ -86,6 +89,7 @@ impl SweepModel {
         let mut origins = Vec::new();
         let mut travel = Vec::new();
         let mut axes = Vec::new();
+        let mut signs = Vec::new();
         for &j in &path {
             let joint = &robot.joints()[j];
             axes.push([joint.axis.x, joint.axis.y, joint.axis.z]);
@@ -96,12 +100,14 @@ impl SweepModel {
             if !joint.is_moving() {
                 joints.push(None);
                 travel.push(0.0);
+                signs.push(0.0);
                 continue;
             }
             let (target, mult) = match joint.mimic {
                 Some(m) => (m.target, m.multiplier.abs()),
                 None => (j, 1.0),
             };
+            signs.push(joint.mimic.map_or(1.0, |m| m.multiplier));
             let var = vars.iter().position(|&v| v == target)?;
             joints.push(Some((var, mult, prismatic)));
             travel.push(if prismatic {
@@ -112,6 +118,7 @@ impl SweepModel {
         }
         Some(Self {
             joints,
+            signs,
             axes,
             origins,
             travel,
