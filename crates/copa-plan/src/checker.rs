@@ -2317,22 +2317,34 @@ impl Checker {
             // acceleration sum_j dq_j (z_j' x (p - o_j) + z_j x (v - o_j')), where
             // |z_j'| <= S_j (the sum of |dq_k| over the joints before j) and
             // |v - o_j'| <= S_j R_j + sum_{k >= j} |dq_k| R_k.
+            // Per joint: its motion and, for each link, R (the link's bound by joint, which
+            // carries the joint's multiplier, divided by it).
+            let mut d = [0.0f64; AXES_AT];
+            for (dk, j) in d.iter_mut().zip(&self.axes) {
+                *dk = (b[j.var] - a[j.var]).abs() * f64::from(j.mult);
+            }
             for l in &self.robot.links {
-                // Per joint before the link: its motion and R (the link's bound by joint, which
-                // carries the joint's multiplier, divided by it).
-                let upto = self.axes.iter().take_while(|j| j.path < l.chain_link);
-                let term = |j: &JointAxis| {
-                    let by = l.sweep_by_joint.get(j.path).copied();
+                let mut r = [f64::INFINITY; AXES_AT];
+                let mut n = 0;
+                for (rk, j) in r.iter_mut().zip(&self.axes) {
+                    if j.path >= l.chain_link {
+                        break;
+                    }
                     let m = f64::from(j.mult);
-                    let r = by.filter(|_| m > 0.0).map_or(f64::INFINITY, |c| c / m);
-                    ((b[j.var] - a[j.var]).abs() * m, r)
-                };
-                let (mut before, mut acc) = (0.0f64, 0.0f64);
-                for (k, j) in upto.clone().enumerate() {
-                    let (d, r) = term(j);
-                    let after: f64 = upto.clone().skip(k).map(|x| term(x).0 * term(x).1).sum();
-                    acc += d * (2.0 * before * r + after);
-                    before += d;
+                    if let Some(&by) = l.sweep_by_joint.get(j.path).filter(|_| m > 0.0) {
+                        *rk = by / m;
+                    }
+                    n += 1;
+                }
+                // acc = sum_k d_k (2 S_k R_k + sum_{m >= k} d_m R_m), summed from the tip down.
+                let mut before = [0.0f64; AXES_AT];
+                for k in 1..n {
+                    before[k] = before[k - 1] + d[k - 1];
+                }
+                let (mut after, mut acc) = (0.0f64, 0.0f64);
+                for k in (0..n).rev() {
+                    after += d[k] * r[k];
+                    acc += d[k] * (2.0 * before[k] * r[k] + after);
                 }
                 // An unknown R (0 times infinity) leaves the bound by joints alone.
                 let acc = if acc.is_nan() { f64::INFINITY } else { acc };
