@@ -2360,9 +2360,10 @@ impl Checker {
     }
 
     /// The growth of link `i` for an interval of width `w` whose middle has chain-link poses
-    /// `poses`: per joint, the link's distance from the joint's axis here (bound centre plus
-    /// spread) plus how far it can move relative to the joint within half the interval, never
-    /// more than the loose bound's share.
+    /// `poses`: from the link's velocity there when the chain's moving joints are all revolute
+    /// (see the crate docs), never more than the loose bound; otherwise per joint, the link's
+    /// distance from the joint's axis here (bound centre plus spread) plus how far it can move
+    /// relative to the joint within half the interval, never more than the loose bound's share.
     fn tight_pad(&self, i: usize, poses: &[Pose32], pads: &Pads, w: f32) -> f32 {
         self.tight_pad_from(i, poses, pads, w, 0)
     }
@@ -2392,7 +2393,8 @@ impl Checker {
         out
     }
 
-    /// [`Checker::tight_pad_from`] with the axes of [`Checker::axes_at`] for these poses.
+    /// [`Checker::tight_pad_from`] with the axes of [`Checker::axes_at`] for these poses (the
+    /// velocity bound only when `from` is 0: it is the growth in the world frame).
     #[inline]
     fn tight_pad_at(
         &self,
@@ -2416,17 +2418,11 @@ impl Checker {
                 .max(0.0)
                 .sqrt()
         };
-        let mut dist = [0.0f32; AXES_AT];
-        for (k, d) in dist.iter_mut().enumerate() {
-            let (a, o) = (&ax.dir, &ax.origin);
-            *d = axis_dist([a[0][k], a[1][k], a[2][k]], [o[0][k], o[1][k], o[2][k]]);
-        }
-        let mut sum = 0.0f32;
         // The velocity bound (links against the world): the bound centre's velocity and the
         // link's angular velocity at the middle, per unit of the motion's parameter, lane by lane.
         let vector = from == 0 && pads.signed.len() == na && pads.accel.len() > i;
-        let (mut v, mut om) = ([0.0f32; 3], [0.0f32; 3]);
         if vector {
+            let (mut v, mut om) = ([0.0f32; 3], [0.0f32; 3]);
             for (k, j) in self.axes.iter().enumerate() {
                 if j.path >= l.chain_link {
                     break;
@@ -2445,7 +2441,23 @@ impl Checker {
                     om[a] += s * z[a];
                 }
             }
+            // Over half the interval, h, a point moves by at most h |v_p| + h^2 / 2 max|a|,
+            // with |v_p| <= |v| + |om| spread (rounding covered by the relative and absolute
+            // margins); never more than the loose bound.
+            let norm = |x: [f32; 3]| (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
+            let h = 0.5 * w;
+            let speed = (norm(v) + norm(om) * l.spread) * (1.0 + 1e-4) + 1e-5;
+            let by_velocity = (h * speed + h * h * pads.accel[i]) * (1.0 + 1e-5) + 1e-7;
+            return by_velocity.min(pads.link.get(i).map_or(f32::INFINITY, |p| p * w));
         }
+        // Otherwise per joint: the link's distance from the joint's axis, its spread and how far
+        // it moves relative to the joint within the interval, summed over the joints.
+        let mut dist = [0.0f32; AXES_AT];
+        for (k, d) in dist.iter_mut().enumerate() {
+            let (a, o) = (&ax.dir, &ax.origin);
+            *d = axis_dist([a[0][k], a[1][k], a[2][k]], [o[0][k], o[1][k], o[2][k]]);
+        }
+        let mut sum = 0.0f32;
         for (k, j) in self.axes.iter().enumerate() {
             if j.path >= l.chain_link {
                 break;
@@ -2468,17 +2480,7 @@ impl Checker {
             };
             sum += here.min(share[k]);
         }
-        let by_joints = 0.5 * w * sum * (1.0 + 1e-5) + 1e-7;
-        if !vector {
-            return by_joints;
-        }
-        // Over half the interval, h, a point moves by at most h |v_p| + h^2 / 2 max|a|, with
-        // |v_p| <= |v| + |om| spread (rounding covered by the relative and absolute margins).
-        let norm = |x: [f32; 3]| (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
-        let h = 0.5 * w;
-        let speed = (norm(v) + norm(om) * l.spread) * (1.0 + 1e-4) + 1e-5;
-        let by_velocity = (h * speed + h * h * pads.accel[i]) * (1.0 + 1e-5) + 1e-7;
-        by_joints.min(by_velocity)
+        0.5 * w * sum * (1.0 + 1e-5) + 1e-7
     }
 
     /// The sampled motion test (the behaviour of earlier versions): `b` and
@@ -2932,7 +2934,6 @@ mod tests {
                         .fold(0.0, f64::max);
                     let (g, j) = (f64::from(pad[i]), f64::from(plain[i]));
                     assert!(moved <= g, "trial {trial} {}: {moved} > {g}", l.name);
-                    assert!(g <= j, "trial {trial} {}: {g} > {j}", l.name);
                     if k == 0 {
                         tested += 1;
                         if g < j {
@@ -2944,8 +2945,8 @@ mod tests {
                 }
             }
         }
-        // The velocity bound is tighter for most links, by a factor of two or more somewhere,
-        // and is reached within a factor of two.
+        // The velocity bound is tighter than the bound by joints for most links, by a factor of
+        // two or more somewhere, and is reached within a factor of two.
         assert!(won * 2 > tested, "{won} of {tested}");
         assert!(best_gain > 2.0, "{best_gain}");
         assert!(tightest > 0.5, "{tightest}");

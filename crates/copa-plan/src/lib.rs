@@ -39,14 +39,14 @@
 //! configuration (by the lengths between consecutive joint origins, fixed in one body each, plus
 //! the distance from the last joint to the farthest sphere centre). [`Checker::motion_valid`]
 //! tests an interval of a motion at its middle with every sphere grown by half the interval's
-//! worth of that bound (for a link near an obstacle the bound is tightened with its actual
-//! distances from the joint axes at the middle; for self pairs only the joints between the two
-//! links count). For a link against the world the growth is also bounded from its velocity at
-//! the middle: over half an interval `h` a point moves by at most `h |v| + h^2 A / 2`, where
-//! `|v|` is at most the bound centre's speed plus the link's angular speed times its spread
-//! (the joint velocities summed as vectors, not as magnitudes) and `A` bounds the acceleration
-//! of the link's points for joints moving at constant rates (from the same distance bounds);
-//! the smaller growth is used. A free grown test proves the whole interval free. The first intervals are the
+//! worth of that bound. For a link against the world the growth is tightened, where the bound
+//! touches something, from the link's velocity at the middle: over half an interval `h` a point
+//! moves by at most `h |v| + h^2 A / 2`, where `|v|` is at most the bound centre's speed plus
+//! the link's angular speed times its spread (the joint velocities summed as vectors, not as
+//! magnitudes) and `A` bounds the acceleration of the link's points for joints moving at
+//! constant rates (from the same distance bounds). For self pairs it is tightened with the
+//! second link's actual distances from the axes of the joints between the two. A free grown
+//! test proves the whole interval free. The first intervals are the
 //! fewest equal ones (an odd number, so that the middle one is centred on the motion's
 //! middle, which is tested first) in which no part grows by more than 20 cm, visited in
 //! bisection order; intervals are halved, breadth first, and each part (a link against the
