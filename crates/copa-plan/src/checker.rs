@@ -2585,6 +2585,23 @@ mod tests {
             .collect()
     }
 
+    /// A random configuration and one moved from it by up to `size / 2` per joint (limits
+    /// ignored), with `size` log-uniform between `10^from` and `10^(from + span)`.
+    fn random_step(
+        chain: &copa_robot::Chain,
+        from: f64,
+        span: f64,
+        rng: &mut rand_pcg::Pcg64Mcg,
+    ) -> (Vec<f64>, Vec<f64>) {
+        let a: Vec<f64> = chain.random_configuration(rng);
+        let size = 10f64.powf(from + span * rng.random::<f64>());
+        let b = a
+            .iter()
+            .map(|x| x + size * (rng.random::<f64>() - 0.5))
+            .collect();
+        (a, b)
+    }
+
     fn lerp(a: &[f64], b: &[f64], t: f64) -> Vec<f64> {
         a.iter().zip(b).map(|(x, y)| x + (y - x) * t).collect()
     }
@@ -2783,13 +2800,8 @@ mod tests {
         let mut scratch = CheckScratch::default();
         let (mut tightest, mut tight_gain) = (0.0f64, 0.0f64);
         for trial in 0..150 {
-            let a: Vec<f64> = chain.random_configuration(&mut rng);
             // Steps from a milliradian to most of a radian.
-            let size = 10f64.powf(-3.0 + 2.8 * rng.random::<f64>());
-            let b: Vec<f64> = a
-                .iter()
-                .map(|x| x + size * (rng.random::<f64>() - 0.5))
-                .collect();
+            let (a, b) = random_step(&chain, -3.0, 2.8, &mut rng);
             c.motion_pads(&a, &b, &mut pads);
             let mid = lerp(&a, &b, 0.5);
             let at_mid = centres(&c, &mid);
@@ -2889,12 +2901,7 @@ mod tests {
         let (mut pads, mut by_joints) = (Pads::default(), Pads::default());
         let (mut tested, mut won, mut tightest, mut best_gain) = (0, 0, 0.0f64, 0.0f64);
         for trial in 0..300 {
-            let a: Vec<f64> = chain.random_configuration(&mut rng);
-            let size = 10f64.powf(-2.0 + 2.4 * rng.random::<f64>());
-            let b: Vec<f64> = a
-                .iter()
-                .map(|x| x + size * (rng.random::<f64>() - 0.5))
-                .collect();
+            let (a, b) = random_step(&chain, -2.0, 2.4, &mut rng);
             c.motion_pads(&a, &b, &mut pads);
             assert_eq!(pads.signed.len(), c.axes.len());
             // The same pads without the velocity bound: the bound by joints alone.
