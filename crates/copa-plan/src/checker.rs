@@ -2346,7 +2346,7 @@ impl Checker {
                     after += d[k] * r[k];
                     acc += d[k] * (2.0 * before[k] * r[k] + after);
                 }
-                // An unknown R (0 times infinity) leaves the bound by joints alone.
+                // An unknown R (infinite, or 0 times infinity) leaves the bound by joints.
                 let acc = if acc.is_nan() { f64::INFINITY } else { acc };
                 pads.accel.push(((0.5 * acc) as f32) * (1.0 + 1e-5) + 1e-9);
             }
@@ -2420,7 +2420,9 @@ impl Checker {
         };
         // The velocity bound (links against the world): the bound centre's velocity and the
         // link's angular velocity at the middle, per unit of the motion's parameter, lane by lane.
-        let vector = from == 0 && pads.signed.len() == na && pads.accel.len() > i;
+        let vector = from == 0
+            && pads.signed.len() == na
+            && pads.accel.get(i).is_some_and(|a| a.is_finite());
         if vector {
             let (mut v, mut om) = ([0.0f32; 3], [0.0f32; 3]);
             for (k, j) in self.axes.iter().enumerate() {
