@@ -5,7 +5,8 @@
 //! link, the hand and the fingers (`meshes-collision/*.stl`); and the URDF's own collision
 //! geometry, which gives the fingers four boxes each instead of `finger.stl`. copa plans with
 //! fitted spheres that must contain both; these tests check that the containment holds where it
-//! matters.
+//! matters. The fingers are held where each request puts them (MotionBenchMaker opens them to
+//! 0.065 m, beyond their 0.04 m limit), in copa's model and in the official geometry alike.
 //!
 //! Needs the shared data (the problems tarball, `tar` to unpack it, the official description);
 //! skips with a printed reason otherwise.
@@ -36,7 +37,7 @@ const FINE: f64 = 64.0;
 struct OfficialPanda {
     robot: Robot,
     /// Per active joint of the official robot: its index among the planned arm joints, or
-    /// `None` for a finger (held at copa's opening).
+    /// `None` for a finger (held where the checker's robot holds it).
     active: Vec<Option<usize>>,
     /// `(link index, link_from_shape, shape)`.
     parts: Vec<(usize, Isometry3<f64>, SharedShape)>,
@@ -115,10 +116,14 @@ impl OfficialPanda {
 
     /// The first (link, object) in contact at arm configuration `q`, if any.
     fn contact(&self, checker: &Checker, q: &[f64]) -> Option<(String, String)> {
+        let finger = checker
+            .robot()
+            .joint_value("panda_finger_joint1")
+            .unwrap_or(PANDA_FINGER_OPENING);
         let values: Vec<f64> = self
             .active
             .iter()
-            .map(|a| a.map_or(PANDA_FINGER_OPENING, |i| q[i]))
+            .map(|a| a.map_or(finger, |i| q[i]))
             .collect();
         let poses = self
             .robot
@@ -246,7 +251,14 @@ fn check_sample(test: &str, fingers: Fingers) {
             let scene = copa_plan::load_scene(&scene_file).expect("scene loads");
             let request = copa_plan::load_request(family.join(format!("request{n:04}.yaml")))
                 .expect("request loads");
-            let checker = Checker::from_scene(&scene, robot.clone()).expect("checker");
+            let held = match request.start_value("panda_finger_joint1") {
+                Some(f) => robot
+                    .clone()
+                    .with_joint_value_unclamped("panda_finger_joint1", f)
+                    .expect("finger"),
+                None => robot.clone(),
+            };
+            let checker = Checker::from_scene(&scene, held).expect("checker");
             let start = request.start_arm(&chain).expect("start");
             let goals = request.goal_configs(&chain).expect("goals");
             if !checker.is_valid(&start) || !goals.iter().any(|g| checker.is_valid(g)) {

@@ -140,8 +140,18 @@ pub(crate) struct PyPlanningScene {
 }
 
 impl PyPlanningScene {
-    fn from_scene(scene: &Scene) -> PyResult<Self> {
-        let robot = RobotCollision::panda().map_err(plan_err)?;
+    fn from_scene(scene: &Scene, finger_opening: Option<f64>) -> PyResult<Self> {
+        let mut robot = RobotCollision::panda().map_err(plan_err)?;
+        if let Some(f) = finger_opening {
+            if !(f.is_finite() && f >= 0.0) {
+                return Err(planning_error(format!(
+                    "finger_opening: expected a finite opening of at least 0 m, got {f}"
+                )));
+            }
+            robot = robot
+                .with_joint_value_unclamped("panda_finger_joint1", f)
+                .map_err(plan_err)?;
+        }
         let checker = Checker::from_scene(scene, robot).map_err(plan_err)?;
         Ok(Self { checker })
     }
@@ -210,21 +220,25 @@ fn validity_dict<'py>(py: Python<'py>, v: &Validity) -> PyResult<Bound<'py, PyDi
 
 #[pymethods]
 impl PyPlanningScene {
-    /// Reads a MoveIt PlanningScene YAML file.
+    /// Reads a MoveIt PlanningScene YAML file. `finger_opening` (metres per finger) holds the
+    /// fingers there instead of at 0.04 m, kept as given even beyond the URDF's limit, as MoveIt
+    /// does with a request's start state.
     #[staticmethod]
-    fn from_file(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+    #[pyo3(signature = (path, *, finger_opening = None))]
+    fn from_file(py: Python<'_>, path: PathBuf, finger_opening: Option<f64>) -> PyResult<Self> {
         let scene = py
             .detach(|| copa_plan::moveit::load_scene(&path))
             .map_err(plan_err)?;
-        Self::from_scene(&scene)
+        Self::from_scene(&scene, finger_opening)
     }
 
     /// Parses MoveIt PlanningScene YAML text; `name` names it in error messages.
+    /// `finger_opening` as for `from_file`.
     #[staticmethod]
-    #[pyo3(signature = (text, *, name = "<scene>"))]
-    fn from_yaml(text: &str, name: &str) -> PyResult<Self> {
+    #[pyo3(signature = (text, *, name = "<scene>", finger_opening = None))]
+    fn from_yaml(text: &str, name: &str, finger_opening: Option<f64>) -> PyResult<Self> {
         let scene = Scene::from_yaml_str(text, name).map_err(plan_err)?;
-        Self::from_scene(&scene)
+        Self::from_scene(&scene, finger_opening)
     }
 
     /// Degrees of freedom of the planned chain.

@@ -131,6 +131,25 @@ def test_scene_from_a_file(tmp_path):
     assert copa.Checker is copa.PlanningScene
 
 
+def test_finger_opening_is_kept_as_given():
+    # Slabs on both sides of the fingertips, 8 cm from the hand's middle: clear of fingers open
+    # at their 0.04 m limit, in the way of fingers at MotionBenchMaker's 0.065 m.
+    text = scene_text(
+        block("left", (0.307, 0.08, 0.48), (0.1, 0.01, 0.02)),
+        block("right", (0.307, -0.08, 0.48), (0.1, 0.01, 0.02)),
+    )
+    assert copa.PlanningScene.from_yaml(text).is_valid(READY)
+    assert copa.PlanningScene.from_yaml(text, finger_opening=0.04).is_valid(READY)
+    wide = copa.PlanningScene.from_yaml(text, finger_opening=0.065)
+    report = wide.check(READY)
+    assert report["links"] == ["panda_leftfinger", "panda_rightfinger"]
+    assert report["objects"] == ["left", "right"]
+    with pytest.raises(copa.PlanningError, match="finger_opening"):
+        copa.PlanningScene.from_yaml(text, finger_opening=float("nan"))
+    with pytest.raises(copa.PlanningError, match="finger_opening"):
+        copa.PlanningScene.from_yaml(text, finger_opening=-0.01)
+
+
 def test_errors():
     with pytest.raises(copa.SceneError) as bad_yaml:
         copa.PlanningScene.from_yaml("world: [unclosed", name="broken.yaml")

@@ -109,12 +109,17 @@ class PlanningScene:
     open at 0.04 m), for collision checks and RRT-Connect. Joint vectors: 7 values in radians."""
 
     @staticmethod
-    def from_file(path: str | Path) -> PlanningScene:
-        """Reads MoveIt PlanningScene YAML; SceneError names the file, line and field."""
+    def from_file(path: str | Path, *, finger_opening: float | None = None) -> PlanningScene:
+        """Reads MoveIt PlanningScene YAML; SceneError names the file, line and field.
+        ``finger_opening`` (metres per finger) holds the fingers there instead of at 0.04 m,
+        kept as given even beyond the URDF's limit, as MoveIt does with a request's start state."""
 
     @staticmethod
-    def from_yaml(text: str, *, name: str = "<scene>") -> PlanningScene:
-        """Parses MoveIt PlanningScene YAML text; ``name`` appears in error messages."""
+    def from_yaml(
+        text: str, *, name: str = "<scene>", finger_opening: float | None = None
+    ) -> PlanningScene:
+        """Parses MoveIt PlanningScene YAML text; ``name`` appears in error messages.
+        ``finger_opening`` as for ``from_file``."""
 
     @property
     def dof(self) -> int: ...

@@ -7,10 +7,11 @@ PROBLEMS_JSON (written by the Rust side) holds the planner settings and the prob
     {"seed": 1, "range": 1.0, "segments_per_radian": 32.0, "time_limit": 1.0,
      "lower": [7 floats], "upper": [7 floats],
      "problems": [{"id": "box/0001", "scene": "<scene YAML path>",
-                   "start": [7 floats], "goals": [[7 floats], ...]}, ...]}
+                   "start": [7 floats], "goals": [[7 floats], ...],
+                   "finger_opening": float or null}, ...]}
 
 For each problem the scene is loaded into copa's own collision checker through the Python module
-(`copa.PlanningScene`), and OMPL's RRTConnect plans over a 7-D RealVectorStateSpace bounded by the
+(`copa.PlanningScene`, fingers held at the problem's opening), and OMPL's RRTConnect plans over a 7-D RealVectorStateSpace bounded by the
 joint limits. The state validity checker calls copa's `is_valid`, so both sides share the exact same
 collision model and only the planner differs. OMPL's motion resolution is a fraction of the space's
 largest extent; it is set so that edges are checked every 1 / segments_per_radian of joint-space
@@ -52,7 +53,9 @@ def path_length(points):
 
 def plan_one(problem, settings, lower, upper):
     dim = len(lower)
-    scene = copa.PlanningScene.from_file(problem["scene"])
+    scene = copa.PlanningScene.from_file(
+        problem["scene"], finger_opening=problem.get("finger_opening")
+    )
     space = ob.RealVectorStateSpace(dim)
     bounds = ob.RealVectorBounds(dim)
     for i in range(dim):

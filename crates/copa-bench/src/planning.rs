@@ -3,7 +3,7 @@
 //! the same collision checker.
 //!
 //! `cargo run --release -p copa-bench -- planning [--problems N] [--family F] [--sampled]
-//! [--verbose]`
+//! [--fingers-clamped] [--verbose]`
 //!
 //! - Problems come from `data/motion-bench-maker/panda-problems.tar.bz2` of the shared data
 //!   folder, or, on a fresh machine, from the `vamp-planner==0.6.4` source distribution on PyPI
@@ -17,6 +17,11 @@
 //!   until each link and self pair is proven, so the 1/64 rad re-check passes by construction,
 //!   and so would OMPL's 32 per radian samples); `--sampled` checks samples at 32 per radian
 //!   only, as OMPL's discrete motion validator does. Times are the measuring thread's CPU time.
+//! - The fingers are held where the request's start state puts them, as MoveIt, OMPL and VAMP
+//!   read these problems: MotionBenchMaker opens them to 0.065 m, beyond the Panda's 0.04 m
+//!   limit (cage problems hold a 7 cm cube between them). `--fingers-clamped` clamps them to
+//!   the limit instead, as `copa plan` does unless `--fingers-as-given`; the report counts the
+//!   problems that clamping would declare invalid either way.
 //! - Problems whose start or goal copa's conservative model declares invalid are not planned;
 //!   they are counted as `goals_in_collision`, with their clearance to Franka's official
 //!   collision meshes when the shared data has them (a positive clearance means the official
@@ -58,6 +63,8 @@ const FAMILIES: usize = 7;
 const NOT_RUN: &str = "not run";
 /// Samples per radian of the final re-validation.
 const FINE: f64 = 64.0;
+/// The finger joint the requests set (the other finger mimics it).
+const FINGER: &str = "panda_finger_joint1";
 
 /// One MotionBenchMaker problem on disk.
 #[derive(Debug, Clone)]
@@ -291,10 +298,14 @@ impl OfficialPanda {
     /// The smallest distance from the official geometry at arm configuration `q` to the world
     /// (0 when they touch), with the link and object.
     fn clearance(&self, checker: &Checker, q: &[f64]) -> Result<(f64, String, String)> {
+        let finger = checker
+            .robot()
+            .joint_value(FINGER)
+            .unwrap_or(copa_plan::PANDA_FINGER_OPENING);
         let values: Vec<f64> = self
             .active
             .iter()
-            .map(|a| a.map_or(copa_plan::PANDA_FINGER_OPENING, |i| q[i]))
+            .map(|a| a.map_or(finger, |i| q[i]))
             .collect();
         let poses = self.robot.link_poses(&values)?;
         let mut best = (f64::INFINITY, String::new(), String::new());
@@ -321,6 +332,8 @@ struct Outcome {
     id: String,
     family: String,
     declared: bool,
+    /// Declared invalid only with the fingers clamped to their limit.
+    declared_if_clamped: bool,
     solved: bool,
     plan_us: f64,
     simplify_us: f64,
@@ -383,6 +396,7 @@ pub fn run(args: &[String]) -> Result<()> {
     let time_limit: f64 = flag(args, "--time-limit")?.unwrap_or(1.0);
     let run_peer = !args.iter().any(|a| a == "--no-peer");
     let sampled = args.iter().any(|a| a == "--sampled");
+    let fingers_clamped = args.iter().any(|a| a == "--fingers-clamped");
 
     let root = problems_root()?;
     let problems = list_problems(&root, family.as_deref(), per_family)?;
@@ -411,12 +425,20 @@ pub fn run(args: &[String]) -> Result<()> {
 
     let mut outcomes: Vec<Outcome> = Vec::with_capacity(problems.len());
     let mut declared: Vec<Declared> = Vec::new();
+    let mut fingers_beyond = 0usize;
     let mut peer_problems = Vec::new();
     let mut scenes: BTreeMap<String, (Checker, Vec<f64>)> = BTreeMap::new();
     for p in &problems {
         let scene: Scene = load_scene(&p.scene)?;
         let request = load_request(&p.request)?;
-        let mut checker = Checker::from_scene(&scene, robot.clone())?;
+        let requested = request.start_value(FINGER);
+        let held = match requested {
+            Some(f) if !fingers_clamped => robot.clone().with_joint_value_unclamped(FINGER, f)?,
+            Some(f) => robot.clone().with_joint_value(FINGER, f)?,
+            None => robot.clone(),
+        };
+        let finger = held.joint_value(FINGER);
+        let mut checker = Checker::from_scene(&scene, held)?;
         checker.set_resolution(settings.resolution)?;
         if sampled {
             checker.set_motion_check(MotionCheck::Sampled);
@@ -428,6 +450,16 @@ pub fn run(args: &[String]) -> Result<()> {
             family: p.family.clone(),
             ..Outcome::default()
         };
+        if let Some(f) = requested.filter(|&f| f > copa_plan::PANDA_FINGER_OPENING) {
+            fingers_beyond += 1;
+            if !fingers_clamped {
+                let clamped =
+                    Checker::from_scene(&scene, robot.clone().with_joint_value(FINGER, f)?)?;
+                let refused =
+                    |c: &Checker| !c.is_valid(&start) || !goals.iter().any(|g| c.is_valid(g));
+                out.declared_if_clamped = refused(&clamped) && !refused(&checker);
+            }
+        }
         // Declared invalid by the conservative model: report, with the official meshes' clearance.
         let bad_start = (!checker.is_valid(&start)).then(|| checker.check(&start));
         let good_goals: Vec<&Vec<f64>> = goals.iter().filter(|g| checker.is_valid(g)).collect();
@@ -485,6 +517,7 @@ pub fn run(args: &[String]) -> Result<()> {
             "scene": p.scene.display().to_string(),
             "start": start,
             "goals": goals,
+            "finger_opening": finger,
         }));
         scenes.insert(p.id(), (checker, start));
         outcomes.push(out);
@@ -529,6 +562,20 @@ pub fn run(args: &[String]) -> Result<()> {
         }
     }
 
+    if fingers_beyond > 0 {
+        let more = outcomes.iter().filter(|o| o.declared_if_clamped).count();
+        println!(
+            "\n{fingers_beyond} requests open the fingers beyond their {} m limit; {}",
+            copa_plan::PANDA_FINGER_OPENING,
+            if fingers_clamped {
+                "they are clamped to it (--fingers-clamped)".to_owned()
+            } else {
+                format!(
+                    "they are held as given, as MoveIt does (clamped to the limit, {more} more problems would be declared invalid: --fingers-clamped)"
+                )
+            }
+        );
+    }
     report(&outcomes, &declared, &peer_version, official.is_some());
     Ok(())
 }

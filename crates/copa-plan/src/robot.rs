@@ -319,6 +319,18 @@ impl RobotCollision {
         Ok(self)
     }
 
+    /// The value a joint off the chain is held at (a finger, say); `None` for a joint the robot
+    /// lacks, a joint on the chain or a joint that does not move.
+    #[must_use]
+    pub fn joint_value(&self, joint: &str) -> Option<f64> {
+        let j = self.robot.joint_index(joint)?;
+        if self.chain.joint_indices().contains(&j) {
+            return None;
+        }
+        let a = self.robot.active_joints().iter().position(|&x| x == j)?;
+        Some(self.fixed[a])
+    }
+
     /// The planned chain.
     #[must_use]
     pub fn chain(&self) -> &Chain {

@@ -794,6 +794,34 @@ fn scenes_and_requests_parse() {
 }
 
 #[test]
+fn finger_values_are_clamped_unless_kept_as_given() {
+    let clamped = panda()
+        .with_joint_value("panda_finger_joint1", 0.065)
+        .expect("finger");
+    let given = panda()
+        .with_joint_value_unclamped("panda_finger_joint1", 0.065)
+        .expect("finger");
+    assert_eq!(clamped.joint_value("panda_finger_joint1"), Some(0.04));
+    assert_eq!(given.joint_value("panda_finger_joint1"), Some(0.065));
+    assert_eq!(given.joint_value("panda_joint1"), None, "a chain joint");
+    assert_eq!(given.joint_value("no_such_joint"), None);
+    // The finger's spheres follow the value: 2.5 cm further out, as one rigid set.
+    for finger in ["panda_leftfinger", "panda_rightfinger"] {
+        let a = clamped.world_spheres(finger, &READY).expect("spheres");
+        let b = given.world_spheres(finger, &READY).expect("spheres");
+        assert!(!a.is_empty() && a.len() == b.len());
+        for ((ca, ra), (cb, rb)) in a.iter().zip(&b) {
+            assert!(
+                ((ca - cb).norm() - 0.025).abs() < 1e-9,
+                "{finger}: moved {}",
+                (ca - cb).norm()
+            );
+            assert_eq!(ra, rb);
+        }
+    }
+}
+
+#[test]
 fn bad_yaml_names_file_line_and_field() {
     let e =
         Scene::from_yaml_str("world:\n  collision_objects: [\n", "s.yaml").expect_err("must fail");
