@@ -1,6 +1,7 @@
 //! RRT-Connect (Kuffner and LaValle, 2000): two trees, one from the start and one from every
-//! goal configuration, grown in turn towards seeded random (or Halton) samples and towards each
-//! other, with a fixed step (`range`) and motion validity at a stated resolution.
+//! goal configuration, grown towards seeded random (or Halton) samples and towards each other,
+//! with a fixed step (`range`) and motion validity at a stated resolution. The trees are
+//! balanced: each sample grows the smaller one.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
@@ -39,6 +40,9 @@ pub struct PlannerSettings {
     pub resolution: f64,
     /// The sampler.
     pub sampler: Sampler,
+    /// Balanced trees: each iteration grows the smaller tree (ties alternate). `false` grows
+    /// the trees in turn, as OMPL's RRTConnect does.
+    pub balanced: bool,
     /// Independent searches run at once (seeds derived from `seed`); the result is that of the
     /// lowest-numbered search that succeeds, so it does not depend on the thread count as long
     /// as search 0 succeeds. 1 runs only search 0.
@@ -66,6 +70,7 @@ impl Default for PlannerSettings {
             max_iterations: 100_000,
             resolution: DEFAULT_RESOLUTION,
             sampler: Sampler::Random,
+            balanced: true,
             threads: 1,
             goal_limit_tolerance: 0.0,
             shortcut_attempts: 64,
@@ -612,8 +617,13 @@ fn run_search(
                 timed_out: false,
             };
         }
-        std::mem::swap(&mut ta, &mut tb);
-        a_is_start = !a_is_start;
+        // Balanced trees: the smaller tree grows next (the larger one again only when the
+        // other has caught up). A tree rooted in a narrow place, like a goal between shelves,
+        // grows slowly, and alternating would let the other tree fill the free space instead.
+        if !settings.balanced || tb.len() <= ta.len() {
+            std::mem::swap(&mut ta, &mut tb);
+            a_is_start = !a_is_start;
+        }
     }
     SearchResult {
         path: None,

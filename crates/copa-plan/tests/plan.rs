@@ -975,3 +975,61 @@ fn plan_returns_paths_valid_at_the_validation_resolution() {
         assert_eq!(result.path.first(), Some(&start));
     }
 }
+
+/// Balanced trees (the smaller one grows) against trees grown in turn, on the first problems
+/// of the bookshelf and cage families: their goals sit between shelves or bars, where a goal
+/// tree grows slowly. Grown in turn, the start tree fills the free space meanwhile (each of its
+/// nodes a motion proven free, the costly kind); balanced, the goal tree gets the samples and
+/// both trees stay small.
+#[test]
+fn balanced_trees_grow_fewer_nodes() {
+    let problems = match mbm_problems() {
+        Ok(p) => p,
+        Err(reason) => {
+            println!("SKIP balanced_trees_grow_fewer_nodes: {reason}");
+            return;
+        }
+    };
+    let mut total = [0usize; 2];
+    for family in [
+        "bookshelf_small_panda",
+        "bookshelf_tall_panda",
+        "cage_panda",
+    ] {
+        for i in 1..=6 {
+            let dir = problems.join(family);
+            let scene =
+                copa_plan::load_scene(dir.join(format!("scene{i:04}.yaml"))).expect("scene");
+            let request =
+                copa_plan::load_request(dir.join(format!("request{i:04}.yaml"))).expect("request");
+            let mut robot = panda();
+            if let Some(f) = request.start_value("panda_finger_joint1") {
+                robot = robot
+                    .with_joint_value_unclamped("panda_finger_joint1", f)
+                    .expect("finger");
+            }
+            let start = request.start_arm(robot.chain()).expect("start");
+            let goals = request.goal_configs(robot.chain()).expect("goals");
+            let checker = Checker::from_scene(&scene, robot).expect("checker");
+            for (k, balanced) in [true, false].into_iter().enumerate() {
+                let settings = PlannerSettings {
+                    seed: 1,
+                    balanced,
+                    max_time: Duration::from_secs(20),
+                    ..PlannerSettings::default()
+                };
+                let report = rrt_connect(&checker, &start, &goals, &settings).expect("plan");
+                assert!(report.solved(), "{family} {i}: {}", report.status);
+                validate_path(&checker, &report.path, VALIDATION_RESOLUTION).expect("valid");
+                total[k] += report.nodes;
+            }
+        }
+    }
+    println!("nodes: balanced {}, in turn {}", total[0], total[1]);
+    assert!(
+        4 * total[0] < total[1],
+        "balanced trees grew {} nodes, trees in turn {}",
+        total[0],
+        total[1]
+    );
+}
