@@ -1735,9 +1735,10 @@ impl Checker {
         })
     }
 
-    /// [`Checker::motion_valid_at`], or [`Checker::motion_valid_hinted`] when `b_valid`
-    /// (the thread's own buffers), with the places where the thread's last refused motions
-    /// collided tested first (see [`Checker::motion_valid_hinted`]; the same answers).
+    /// [`Checker::motion_valid_at`], or [`Checker::motion_valid_hinted`] when `b_valid`, on
+    /// the thread's own buffers (shared by the planner's searches and the simplification that
+    /// follows, so it starts from the places where the search's last motions collided), with
+    /// those places tested first (see [`Checker::motion_valid_hinted`]; the same answers).
     pub(crate) fn motion_valid_at_ends(
         &self,
         a: &[f64],
@@ -1749,7 +1750,11 @@ impl Checker {
             return self.motion_valid_at(a, b, samples_per_radian);
         }
         let test = |scratch: &mut CheckScratch| {
-            self.motion_swept(a, b, samples_per_radian, scratch, true, b_valid, true)
+            if b_valid {
+                self.motion_valid_hinted(a, b, samples_per_radian, scratch)
+            } else {
+                self.motion_swept(a, b, samples_per_radian, scratch, true, false, true)
+            }
         };
         SCRATCH.with(|cell| match cell.try_borrow_mut() {
             Ok(mut guard) => test(&mut guard),

@@ -11,7 +11,7 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use serde::{Serialize, Serializer};
 
-use crate::checker::{CheckScratch, Checker, distance};
+use crate::checker::{Checker, distance};
 use crate::rrt::PlannerSettings;
 
 /// What [`simplify`] did.
@@ -64,18 +64,13 @@ const MIN_GAIN: f64 = 1e-2;
 
 /// Vertex reduction: joins each waypoint to the farthest later one reachable in a straight
 /// valid motion (the farthest is tried first). Returns the number of removed waypoints.
-fn reduce(
-    checker: &Checker,
-    path: &mut Vec<Vec<f64>>,
-    resolution: f64,
-    scratch: &mut CheckScratch,
-) -> usize {
+fn reduce(checker: &Checker, path: &mut Vec<Vec<f64>>, resolution: f64) -> usize {
     let before = path.len();
     let mut i = 0;
     while i + 2 < path.len() {
         let mut j = path.len() - 1;
         while j > i + 1 {
-            if checker.motion_valid_hinted(&path[i], &path[j], resolution, scratch) {
+            if checker.motion_valid_at_ends(&path[i], &path[j], resolution, true) {
                 path.drain(i + 1..j);
                 break;
             }
@@ -106,8 +101,7 @@ pub fn simplify(
     let res = settings.resolution;
     let mut shortcuts = 0;
     if p.len() > 2 {
-        let mut scratch = CheckScratch::default();
-        shortcuts += reduce(checker, &mut p, res, &mut scratch);
+        shortcuts += reduce(checker, &mut p, res);
         let mut rng = Pcg64Mcg::seed_from_u64(settings.seed ^ 0x5348_4f52_5443_5554);
         let dof = p[0].len();
         let mut a = vec![0.0; dof];
@@ -136,7 +130,7 @@ pub fn simplify(
             if distance(&a, &b) + MIN_GAIN >= old {
                 continue;
             }
-            if checker.motion_valid_hinted(&a, &b, res, &mut scratch) {
+            if checker.motion_valid_at_ends(&a, &b, res, true) {
                 // p[s1 + 1..=s2] becomes [a, b].
                 p.splice(s1 + 1..=s2, [a.clone(), b.clone()]);
                 cum = cumulative(&p);
@@ -146,7 +140,7 @@ pub fn simplify(
             }
         }
         if random_hits > 0 {
-            shortcuts += reduce(checker, &mut p, res, &mut scratch);
+            shortcuts += reduce(checker, &mut p, res);
         }
         // Drop repeated waypoints left by shortcuts at segment ends.
         p.dedup_by(|b, a| distance(a, b) < 1e-12);
