@@ -54,6 +54,9 @@ pub struct PlanArgs {
     rate: f64,
 }
 
+/// The finger joint a request's start state opens (the other finger mimics it).
+const FINGER: &str = "panda_finger_joint1";
+
 /// Runs `copa plan`.
 pub fn run(a: &PlanArgs) -> Result<()> {
     let scene = load_scene(&a.scene).map_err(bad)?;
@@ -62,13 +65,21 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         return Err(bad(anyhow::anyhow!("--max-time must be positive")));
     }
     let mut robot = RobotCollision::panda().context("loading the shipped Panda")?;
-    if let Some(f) = request.start_value("panda_finger_joint1") {
+    if let Some(f) = request.start_value(FINGER) {
         robot = if a.fingers_as_given {
-            robot.with_joint_value_unclamped("panda_finger_joint1", f)
+            robot.with_joint_value_unclamped(FINGER, f)
         } else {
-            robot.with_joint_value("panda_finger_joint1", f)
+            robot.with_joint_value(FINGER, f)
         }
         .map_err(bad)?;
+        if let Some(held) = robot.joint_value(FINGER).filter(|&h| h != f) {
+            // MotionBenchMaker's requests open the fingers beyond their limit: say so, since a
+            // goal between the fingers may then collide where MoveIt would find it free.
+            eprintln!(
+                "note: {}: start_state sets {FINGER} to {f} m, outside its limits; planning with {held} m (--fingers-as-given keeps {f} m, as MoveIt does)",
+                a.request.display()
+            );
+        }
     }
     let chain = robot.chain().clone();
     let start = request.start_arm(&chain).map_err(bad)?;

@@ -144,3 +144,65 @@ fn bad_input_exits_2_with_file_and_line() {
     assert_eq!(out.status.code(), Some(2));
     assert!(text(&out.stderr).contains("no/such.yaml"));
 }
+
+/// Slabs beside the fingertips at the ready pose: clear of fingers open at their 0.04 m limit,
+/// in the way of fingers at the 0.065 m MotionBenchMaker's requests give.
+const SLAB_SCENE: &str = r#"
+world:
+  collision_objects:
+    - id: left_slab
+      primitives: [{type: box, dimensions: [0.1, 0.01, 0.02]}]
+      primitive_poses: [{position: [0.307, 0.08, 0.48], orientation: [0, 0, 0, 1]}]
+    - id: right_slab
+      primitives: [{type: box, dimensions: [0.1, 0.01, 0.02]}]
+      primitive_poses: [{position: [0.307, -0.08, 0.48], orientation: [0, 0, 0, 1]}]
+"#;
+
+#[test]
+fn fingers_beyond_their_limit_are_clamped_with_a_note_unless_kept_as_given() {
+    const READY: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+    let scene = write("slab_scene.yaml", SLAB_SCENE);
+    let body = request(READY, [-1.2, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]).replace(
+        "    name: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6, panda_joint7]\n    position: [",
+        "    name: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6, panda_joint7, panda_finger_joint1, panda_finger_joint2]\n    position: [",
+    );
+    let body = body.replacen(
+        "]\ngoal_constraints",
+        ", 0.065, 0.065]\ngoal_constraints",
+        1,
+    );
+    assert!(body.contains("0.065, 0.065]"), "{body}");
+    let req = write("wide_fingers_request.yaml", &body);
+
+    let out = copa(&["plan", "--scene", &scene, "--request", &req]);
+    let stderr = text(&out.stderr);
+    assert!(out.status.success(), "{stderr}\n{}", text(&out.stdout));
+    assert!(
+        stderr.contains("wide_fingers_request.yaml")
+            && stderr.contains("panda_finger_joint1 to 0.065 m")
+            && stderr.contains("planning with 0.04 m")
+            && stderr.contains("--fingers-as-given"),
+        "{stderr}"
+    );
+
+    let out = copa(&[
+        "plan",
+        "--scene",
+        &scene,
+        "--request",
+        &req,
+        "--fingers-as-given",
+    ]);
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(stdout.contains("start in collision"), "{stdout}");
+    assert!(
+        stdout.contains("finger") && stdout.contains("slab"),
+        "{stdout}"
+    );
+    assert!(
+        !text(&out.stderr).contains("note:"),
+        "{}",
+        text(&out.stderr)
+    );
+}
