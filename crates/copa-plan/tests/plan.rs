@@ -894,6 +894,30 @@ fn mbm_problems() -> Result<PathBuf, String> {
     Ok(problems)
 }
 
+/// Problem `i` of `family` (`bookshelf_small_panda`, ...): its checker, start and goals, with
+/// the fingers where the request's start state puts them (MotionBenchMaker opens them to
+/// 0.065 m, beyond their limit; MoveIt checks them so).
+fn mbm_problem(
+    problems: &std::path::Path,
+    family: &str,
+    i: usize,
+) -> (Checker, Vec<f64>, Vec<Vec<f64>>) {
+    let dir = problems.join(family);
+    let scene = copa_plan::load_scene(dir.join(format!("scene{i:04}.yaml"))).expect("scene");
+    let request =
+        copa_plan::load_request(dir.join(format!("request{i:04}.yaml"))).expect("request");
+    let mut robot = panda();
+    if let Some(f) = request.start_value("panda_finger_joint1") {
+        robot = robot
+            .with_joint_value_unclamped("panda_finger_joint1", f)
+            .expect("finger");
+    }
+    let start = request.start_arm(robot.chain()).expect("start");
+    let goals = request.goal_configs(robot.chain()).expect("goals");
+    let checker = Checker::from_scene(&scene, robot).expect("checker");
+    (checker, start, goals)
+}
+
 #[test]
 fn motion_bench_maker_problems_are_solved() {
     let problems = match mbm_problems() {
@@ -914,20 +938,7 @@ fn motion_bench_maker_problems_are_solved() {
         ("table_pick_panda", 1),
         ("table_under_pick_panda", 1),
     ] {
-        let dir = problems.join(family);
-        let scene = copa_plan::load_scene(dir.join(format!("scene{i:04}.yaml"))).expect("scene");
-        let request =
-            copa_plan::load_request(dir.join(format!("request{i:04}.yaml"))).expect("request");
-        // MotionBenchMaker's start state opens the fingers to 0.065 m; MoveIt checks it so.
-        let mut robot = panda();
-        if let Some(f) = request.start_value("panda_finger_joint1") {
-            robot = robot
-                .with_joint_value_unclamped("panda_finger_joint1", f)
-                .expect("finger");
-        }
-        let start = request.start_arm(robot.chain()).expect("start");
-        let goals = request.goal_configs(robot.chain()).expect("goals");
-        let checker = Checker::from_scene(&scene, robot).expect("checker");
+        let (checker, start, goals) = mbm_problem(&problems, family, i);
         let result = plan(&checker, &start, &goals, &settings).expect("plan");
         assert!(
             result.report.solved(),
@@ -997,20 +1008,7 @@ fn balanced_trees_grow_fewer_nodes() {
         "cage_panda",
     ] {
         for i in 1..=6 {
-            let dir = problems.join(family);
-            let scene =
-                copa_plan::load_scene(dir.join(format!("scene{i:04}.yaml"))).expect("scene");
-            let request =
-                copa_plan::load_request(dir.join(format!("request{i:04}.yaml"))).expect("request");
-            let mut robot = panda();
-            if let Some(f) = request.start_value("panda_finger_joint1") {
-                robot = robot
-                    .with_joint_value_unclamped("panda_finger_joint1", f)
-                    .expect("finger");
-            }
-            let start = request.start_arm(robot.chain()).expect("start");
-            let goals = request.goal_configs(robot.chain()).expect("goals");
-            let checker = Checker::from_scene(&scene, robot).expect("checker");
+            let (checker, start, goals) = mbm_problem(&problems, family, i);
             for (k, balanced) in [true, false].into_iter().enumerate() {
                 let settings = PlannerSettings {
                     seed: 1,
