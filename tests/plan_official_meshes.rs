@@ -16,7 +16,9 @@ use std::process::Command;
 use std::time::Duration;
 
 use copa_plan::parry3d;
-use copa_plan::{Checker, PANDA_FINGER_OPENING, PlannerSettings, RobotCollision, distance};
+use copa_plan::{
+    Checker, PANDA_FINGER_JOINT, PANDA_FINGER_OPENING, PlannerSettings, RobotCollision, distance,
+};
 use copa_robot::mesh::TriMesh;
 use copa_robot::{Robot, Shape};
 use copa_tests::shared_dir;
@@ -118,7 +120,7 @@ impl OfficialPanda {
     fn contact(&self, checker: &Checker, q: &[f64]) -> Option<(String, String)> {
         let finger = checker
             .robot()
-            .joint_value("panda_finger_joint1")
+            .joint_value(PANDA_FINGER_JOINT)
             .unwrap_or(PANDA_FINGER_OPENING);
         let values: Vec<f64> = self
             .active
@@ -251,10 +253,10 @@ fn check_sample(test: &str, fingers: Fingers) {
             let scene = copa_plan::load_scene(&scene_file).expect("scene loads");
             let request = copa_plan::load_request(family.join(format!("request{n:04}.yaml")))
                 .expect("request loads");
-            let held = match request.start_value("panda_finger_joint1") {
+            let held = match request.start_value(PANDA_FINGER_JOINT) {
                 Some(f) => robot
                     .clone()
-                    .with_joint_value_unclamped("panda_finger_joint1", f)
+                    .with_joint_value_unclamped(PANDA_FINGER_JOINT, f)
                     .expect("finger"),
                 None => robot.clone(),
             };

@@ -7,7 +7,8 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use clap::Args;
 use copa_plan::{
-    Checker, PlannerSettings, RobotCollision, Sampler, load_request, load_scene, path_length,
+    Checker, PANDA_FINGER_JOINT as FINGER, PlannerSettings, RobotCollision, Sampler, load_request,
+    load_scene, path_length,
 };
 
 use crate::exit::{bad, infeasible};
@@ -53,9 +54,6 @@ pub struct PlanArgs {
     #[arg(long, default_value_t = 100.0, value_name = "HZ")]
     rate: f64,
 }
-
-/// The finger joint a request's start state opens (the other finger mimics it).
-const FINGER: &str = "panda_finger_joint1";
 
 /// Runs `copa plan`.
 pub fn run(a: &PlanArgs) -> Result<()> {

@@ -149,7 +149,7 @@ impl PyPlanningScene {
                 )));
             }
             robot = robot
-                .with_joint_value_unclamped("panda_finger_joint1", f)
+                .with_joint_value_unclamped(copa_plan::PANDA_FINGER_JOINT, f)
                 .map_err(plan_err)?;
         }
         let checker = Checker::from_scene(scene, robot).map_err(plan_err)?;

@@ -47,7 +47,10 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use copa_plan::moveit::{Scene, load_request, load_scene};
 use copa_plan::parry3d;
-use copa_plan::{Checker, MotionCheck, PlannerSettings, RobotCollision, rrt_connect};
+use copa_plan::{
+    Checker, MotionCheck, PANDA_FINGER_JOINT as FINGER, PlannerSettings, RobotCollision,
+    rrt_connect,
+};
 use copa_robot::Robot;
 use copa_robot::mesh::TriMesh;
 use cpu_time::ThreadTime;
@@ -63,8 +66,6 @@ const FAMILIES: usize = 7;
 const NOT_RUN: &str = "not run";
 /// Samples per radian of the final re-validation.
 const FINE: f64 = 64.0;
-/// The finger joint the requests set (the other finger mimics it).
-const FINGER: &str = "panda_finger_joint1";
 
 /// One MotionBenchMaker problem on disk.
 #[derive(Debug, Clone)]

@@ -102,7 +102,8 @@ pub use moveit::{
     AttachedObject, Request, Scene, SceneObject, ShapeSpec, load_request, load_scene,
 };
 pub use robot::{
-    DEFAULT_ACCELERATION_LIMIT, PANDA_ACCELERATION_LIMITS, PANDA_FINGER_OPENING, RobotCollision,
+    DEFAULT_ACCELERATION_LIMIT, PANDA_ACCELERATION_LIMITS, PANDA_FINGER_JOINT,
+    PANDA_FINGER_OPENING, RobotCollision,
 };
 pub use rrt::{PlanReport, PlanStatus, PlannerSettings, Sampler, rrt_connect};
 pub use simplify::{SimplifyReport, path_length, simplify};

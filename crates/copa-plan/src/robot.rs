@@ -12,6 +12,9 @@ pub const PANDA_ACCELERATION_LIMITS: [f64; 7] = [15.0, 7.5, 10.0, 12.5, 15.0, 20
 /// The finger opening (metres per finger) used by [`RobotCollision::panda`]: fully open.
 pub const PANDA_FINGER_OPENING: f64 = 0.04;
 
+/// The Panda's finger joint that a request's start state opens (the other finger mimics it).
+pub const PANDA_FINGER_JOINT: &str = "panda_finger_joint1";
+
 /// Acceleration limit (rad/s^2 or m/s^2) assumed for robots whose limits are not given.
 pub const DEFAULT_ACCELERATION_LIMIT: f64 = 10.0;
 
@@ -202,7 +205,7 @@ impl RobotCollision {
         let spheres = CollisionSpheres::from_json_str(PANDA_SPHERES, "collision_spheres.json")?;
         let chain = Chain::new(&robot, "panda_link0", "panda_hand")?;
         Self::new(robot, chain, spheres, Some(srdf))?
-            .with_joint_value("panda_finger_joint1", PANDA_FINGER_OPENING)?
+            .with_joint_value(PANDA_FINGER_JOINT, PANDA_FINGER_OPENING)?
             .with_acceleration_limits(PANDA_ACCELERATION_LIMITS.to_vec())
     }
 
