@@ -206,3 +206,53 @@ fn fingers_beyond_their_limit_are_clamped_with_a_note_unless_kept_as_given() {
         text(&out.stderr)
     );
 }
+
+#[test]
+fn a_goal_just_past_a_limit_names_the_distance_and_the_tolerance_that_moves_it() {
+    const TABLE_SCENE: &str = r#"
+world:
+  collision_objects:
+    - id: table
+      primitives: [{type: box, dimensions: [1.2, 1.6, 0.1]}]
+      primitive_poses: [{position: [0.5, 0, -0.06], orientation: [0, 0, 0, 1]}]
+"#;
+    // Joint 4's upper limit is -0.0698: this goal is 0.0006 rad beyond it.
+    let scene = write("table_scene.yaml", TABLE_SCENE);
+    let goal = [0.9, 0.0, 0.0, -0.0692, 0.0, 1.0, 0.785];
+    let req = write("past_limit_request.yaml", &request(START, goal));
+    let out = copa(&["plan", "--scene", &scene, "--request", &req]);
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out.stderr));
+    let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
+    assert!(
+        stdout.contains("panda_joint4 = -0.0692 outside") && stdout.contains("0.0006 beyond"),
+        "{stdout}"
+    );
+    assert!(
+        stderr.contains("--goal-limit-tolerance 0.0006 "),
+        "{stderr}"
+    );
+
+    // The tolerance the note names is enough: the trajectory ends on the limit.
+    let out = copa(&[
+        "plan",
+        "--scene",
+        &scene,
+        "--request",
+        &req,
+        "--goal-limit-tolerance",
+        "0.0006",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let positions = v["plan"]["trajectory"]["positions"]
+        .as_array()
+        .expect("positions");
+    let last = positions.last().expect("a sample");
+    assert_eq!(last[3].as_f64(), Some(-0.0698), "{last}");
+    assert!(
+        !text(&out.stderr).contains("--goal-limit-tolerance"),
+        "{}",
+        text(&out.stderr)
+    );
+}

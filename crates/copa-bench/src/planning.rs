@@ -22,10 +22,12 @@
 //!   limit (cage problems hold a 7 cm cube between them). `--fingers-clamped` clamps them to
 //!   the limit instead, as `copa plan` does unless `--fingers-as-given`; the report counts the
 //!   problems that clamping would declare invalid either way.
-//! - Problems whose start or goal copa's conservative model declares invalid are not planned;
-//!   they are counted as `goals_in_collision`, with their clearance to Franka's official
-//!   collision meshes when the shared data has them (a positive clearance means the official
-//!   meshes are free there and copa's model is the cause).
+//! - Problems whose start or goal copa's checker declares invalid are not planned. Those with
+//!   a start or goal in collision in copa's conservative model are counted as
+//!   `goals_in_collision`, those whose start or goals are all outside the joint limits as
+//!   `goals_outside_limits`; both are listed with their clearance to Franka's official collision
+//!   meshes when the shared data has them (a positive clearance means the official meshes are
+//!   free there).
 //! - Every returned path (ours and the peer's) is re-validated with copa's checker at 64 samples
 //!   per radian; failures are counted.
 //! - The peer (`peers/ompl_planning.py`) plans the same problems with OMPL's RRTConnect over the
@@ -48,7 +50,7 @@ use anyhow::{Context, Result, bail};
 use copa_plan::moveit::{Scene, load_request, load_scene};
 use copa_plan::parry3d;
 use copa_plan::{
-    Checker, MotionCheck, PANDA_FINGER_JOINT as FINGER, PlannerSettings, RobotCollision,
+    Checker, MotionCheck, PANDA_FINGER_JOINT as FINGER, PlannerSettings, RobotCollision, Validity,
     rrt_connect,
 };
 use copa_robot::Robot;
@@ -333,6 +335,9 @@ struct Outcome {
     id: String,
     family: String,
     declared: bool,
+    /// Declared invalid for a joint limit (start outside, or every goal outside), not a
+    /// collision.
+    outside_limits: bool,
     /// Declared invalid only with the fingers clamped to their limit.
     declared_if_clamped: bool,
     solved: bool,
@@ -466,6 +471,11 @@ pub fn run(args: &[String]) -> Result<()> {
         let good_goals: Vec<&Vec<f64>> = goals.iter().filter(|g| checker.is_valid(g)).collect();
         if bad_start.is_some() || good_goals.is_empty() {
             out.declared = true;
+            let limits = |v: &Validity| matches!(v, Validity::OutsideLimits { .. });
+            out.outside_limits = match &bad_start {
+                Some(v) => limits(v),
+                None => goals.iter().all(|g| limits(&checker.check(g))),
+            };
             let (what, q) = match &bad_start {
                 Some(v) => (format!("start: {v}"), &start),
                 None => (format!("goal: {}", checker.check(&goals[0])), &goals[0]),
@@ -637,6 +647,7 @@ fn run_ompl(
 struct Stats {
     problems: usize,
     declared: usize,
+    outside_limits: usize,
     solved: usize,
     median_us: f64,
     mean_us: f64,
@@ -665,7 +676,11 @@ fn stats<'a>(outcomes: impl Iterator<Item = &'a Outcome>) -> Stats {
         .collect();
     Stats {
         problems: all.len(),
-        declared: all.iter().filter(|o| o.declared).count(),
+        declared: all
+            .iter()
+            .filter(|o| o.declared && !o.outside_limits)
+            .count(),
+        outside_limits: all.iter().filter(|o| o.outside_limits).count(),
         solved: solved.len(),
         median_us: common::median(&times),
         mean_us: common::mean(&times),
@@ -689,10 +704,11 @@ fn report(outcomes: &[Outcome], declared: &[Declared], peer_version: &str, offic
     let mut families: Vec<&str> = outcomes.iter().map(|o| o.family.as_str()).collect();
     families.dedup();
     println!(
-        "\n{:18} {:>5} {:>5} {:>6} {:>9} {:>9} {:>9} {:>9} {:>13} {:>5} {:>11} {:>10} {:>8}",
+        "\n{:18} {:>5} {:>5} {:>5} {:>6} {:>9} {:>9} {:>9} {:>9} {:>13} {:>5} {:>11} {:>10} {:>8}",
         "family",
         "probs",
-        "decl",
+        "coll",
+        "lim",
         "solved",
         "median us",
         "mean us",
@@ -706,10 +722,11 @@ fn report(outcomes: &[Outcome], declared: &[Declared], peer_version: &str, offic
     );
     let row = |name: &str, s: &Stats| {
         println!(
-            "{:18} {:>5} {:>5} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>6.2} -> {:>4.2} {:>5} {:>5}/{:<5} {:>10.1} {:>8.1}",
+            "{:18} {:>5} {:>5} {:>5} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>6.2} -> {:>4.2} {:>5} {:>5}/{:<5} {:>10.1} {:>8.1}",
             name,
             s.problems,
             s.declared,
+            s.outside_limits,
             s.solved,
             s.median_us,
             s.mean_us,
@@ -730,7 +747,7 @@ fn report(outcomes: &[Outcome], declared: &[Declared], peer_version: &str, offic
     let total = stats(outcomes.iter());
     row("all", &total);
     println!(
-        "(times: thread CPU time over solved problems; lengths: mean joint-space length before -> after simplification; fine!: paths failing the 1/64 rad re-check, ours {} + peer {})",
+        "(coll / lim: start or goal in collision in copa's model / outside the joint limits, not planned; times: thread CPU time over solved problems; lengths: mean joint-space length before -> after simplification; fine!: paths failing the 1/64 rad re-check, ours {} + peer {})",
         total.fine_failures, total.peer_fine_failures
     );
     let peer_solved: Vec<&Outcome> = outcomes.iter().filter(|o| o.peer_solved).collect();
@@ -763,7 +780,9 @@ fn report(outcomes: &[Outcome], declared: &[Declared], peer_version: &str, offic
         println!("paths failing the 1/64 rad re-check: {}", failed.join(", "));
     }
     if !declared.is_empty() {
-        println!("\ndeclared invalid by copa's conservative model (not planned):");
+        println!(
+            "\ndeclared invalid by copa's checker (not planned; a joint outside its limit, or a contact in copa's conservative model):"
+        );
         for d in declared {
             let c = match &d.clearance {
                 Some((c, link, object)) => {
@@ -776,10 +795,11 @@ fn report(outcomes: &[Outcome], declared: &[Declared], peer_version: &str, offic
         }
     }
     println!(
-        "{{\"bench\":\"planning\",\"problems\":{},\"solved\":{},\"goals_in_collision\":{},\"median_us\":{:.1},\"mean_us\":{:.1},\"p95_us\":{:.1},\"simplify_median_us\":{:.1},\"peer\":\"ompl-rrtconnect\",\"peer_solved\":{},\"peer_median_us\":{:.1},\"speedup_median\":{:.1}}}",
+        "{{\"bench\":\"planning\",\"problems\":{},\"solved\":{},\"goals_in_collision\":{},\"goals_outside_limits\":{},\"median_us\":{:.1},\"mean_us\":{:.1},\"p95_us\":{:.1},\"simplify_median_us\":{:.1},\"peer\":\"ompl-rrtconnect\",\"peer_solved\":{},\"peer_median_us\":{:.1},\"speedup_median\":{:.1}}}",
         total.problems,
         total.solved,
         total.declared,
+        total.outside_limits,
         total.median_us,
         total.mean_us,
         total.p95_us,

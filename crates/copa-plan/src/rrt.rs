@@ -221,11 +221,36 @@ impl std::fmt::Display for PlanStatus {
                 value,
                 lower,
                 upper,
-            } => write!(
-                f,
-                "goal {goal}: {joint} = {value} outside [{lower}, {upper}]"
-            ),
+            } => {
+                write!(
+                    f,
+                    "goal {goal}: {joint} = {value} outside [{lower}, {upper}]"
+                )?;
+                match self.goal_beyond_limit() {
+                    Some(d) if d >= 1e-4 => write!(f, ", {d:.4} beyond"),
+                    Some(d) => write!(f, ", {d:.1e} beyond"),
+                    None => Ok(()),
+                }
+            }
             Self::NoGoal => write!(f, "no goal given"),
+        }
+    }
+}
+
+impl PlanStatus {
+    /// For [`PlanStatus::GoalOutsideLimits`], how far (radians or metres) the goal's joint lies
+    /// beyond the nearer limit: the [`PlannerSettings::goal_limit_tolerance`] that would move it
+    /// onto the limit. `None` for other outcomes and for a value that is not finite.
+    #[must_use]
+    pub fn goal_beyond_limit(&self) -> Option<f64> {
+        match self {
+            Self::GoalOutsideLimits {
+                value,
+                lower,
+                upper,
+                ..
+            } if value.is_finite() => Some((lower - value).max(value - upper).max(0.0)),
+            _ => None,
         }
     }
 }

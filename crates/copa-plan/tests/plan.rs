@@ -251,6 +251,15 @@ fn goal_outcomes_and_timeout() {
         }
         other => panic!("unexpected {other}"),
     }
+    // How far beyond the limit (-0.0698): the tolerance that would move it onto the limit.
+    let beyond = r.status.goal_beyond_limit().expect("a distance");
+    assert!((beyond - 0.2698).abs() < 1e-12, "{beyond}");
+    assert!(
+        r.status.to_string().ends_with("0.2698 beyond"),
+        "{}",
+        r.status
+    );
+    assert_eq!(PlanStatus::Solved.goal_beyond_limit(), None);
     // Within the tolerance it is moved onto the limit and planned.
     let mut near = goal.clone();
     near[3] = -0.0698 + 0.001;
