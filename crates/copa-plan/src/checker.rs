@@ -240,6 +240,8 @@ enum Part {
 struct Hints {
     at: [(f64, Part); HINTS],
     n: usize,
+    /// The [`Checker`] geometry the places were found with.
+    geometry: u64,
 }
 
 impl Default for Hints {
@@ -247,6 +249,7 @@ impl Default for Hints {
         Self {
             at: [(0.0, Part::Link(0)); HINTS],
             n: 0,
+            geometry: 0,
         }
     }
 }
@@ -429,7 +432,14 @@ pub struct Checker {
     group_lanes: Vec<GroupLanes>,
     /// Bit `i` for each of the first 64 geometry links that moves with the chain's joints.
     moving: u64,
+    /// Names this checker's geometry (a new number whenever its parts change), so that the
+    /// collision places a thread's buffers keep ([`Hints`]) are used only with the parts they
+    /// were found with: another checker's link or self-pair numbers may not exist here.
+    geometry: u64,
 }
+
+/// The source of [`Checker`] geometry numbers.
+static GEOMETRY: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
 /// Most groups of a link that [`GroupLanes`] holds (the most [`Checker::group_masks`] takes).
 const GROUP_LANES: usize = 32;
@@ -545,6 +555,7 @@ impl Checker {
             bound_r: Vec::new(),
             group_lanes: Vec::new(),
             moving: 0,
+            geometry: 0,
         };
         me.kin = Kin::new(me.robot.robot(), me.robot.chain());
         me.refresh();
@@ -591,7 +602,11 @@ impl Checker {
     pub fn detach(&mut self, id: &str) -> bool {
         let n = self.attached.len();
         self.attached.retain(|x| x.id != id);
-        n != self.attached.len()
+        if n == self.attached.len() {
+            return false;
+        }
+        self.geometry = GEOMETRY.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        true
     }
 
     /// Sets the motion resolution (samples per radian of joint-space distance).
@@ -735,6 +750,7 @@ impl Checker {
 
     /// Recomputes the pair lists after a change of the allowed collisions or attachments.
     fn refresh(&mut self) {
+        self.geometry = GEOMETRY.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let links = &self.robot.links;
         self.bound_r = links.iter().map(|l| l.bound[3]).collect();
         self.group_lanes = links.iter().map(GroupLanes::of).collect();
@@ -1851,6 +1867,14 @@ impl Checker {
             }
         };
         q.resize(dof, 0.0);
+        if refused_at.geometry != self.geometry {
+            // Found with another checker's parts (one thread's buffers serve every checker it
+            // uses): forgotten.
+            *refused_at = Hints {
+                geometry: self.geometry,
+                ..Hints::default()
+            };
+        }
         // Where the last refused motions collided, the part that collided there, without
         // growth: a configuration of the motion in collision refuses it (no proof covers one).
         for k in 0..refused_at.n {
@@ -2758,6 +2782,59 @@ mod tests {
         assert_eq!(one.lane_batches, 0);
         assert!(lanes.lane_batches > 100, "{}", lanes.lane_batches);
         assert!(accepted > 50 && refused > 50, "{accepted} / {refused}");
+    }
+
+    #[test]
+    fn collision_places_found_with_one_checker_are_not_used_by_another() {
+        // One thread's buffers serve every checker it uses. A self pair numbered past the end
+        // of another checker's pairs (here the last pair, gone once every other pair is allowed)
+        // must not be looked up there.
+        let a = Checker::new(World::new(), RobotCollision::panda().expect("panda"));
+        let last = a.self_pairs.len() - 1;
+        let mut b = a.clone();
+        for &(i, j) in &a.self_pairs[..last] {
+            let (ni, nj) = (
+                a.robot.links[i as usize].name.clone(),
+                a.robot.links[j as usize].name.clone(),
+            );
+            b.allow(&ni, &nj);
+        }
+        assert_eq!(b.self_pairs.len(), 1);
+        let chain = a.robot.chain().clone();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(5);
+        let mut scratch = CheckScratch::default();
+        // A motion checker `a` refuses for a self contact of a pair `b` no longer has.
+        let mut found = false;
+        for _ in 0..20_000 {
+            let (p, q) = (
+                chain.random_configuration(&mut rng),
+                chain.random_configuration(&mut rng),
+            );
+            if !(a.is_valid(&p) && a.is_valid(&q))
+                || a.motion_valid_hinted(&p, &q, 32.0, &mut scratch)
+            {
+                continue;
+            }
+            if let (Part::Pair(k), true) = (scratch.refused_at.at[0].1, scratch.refused_at.n > 0)
+                && k >= b.self_pairs.len()
+            {
+                found = true;
+                break;
+            }
+        }
+        assert!(found, "no motion refused for a self contact");
+        // Checker `b` tests motions with these buffers: the same answers as with fresh ones.
+        for _ in 0..200 {
+            let (p, q) = (
+                chain.random_configuration(&mut rng),
+                chain.random_configuration(&mut rng),
+            );
+            if !(b.is_valid(&p) && b.is_valid(&q)) {
+                continue;
+            }
+            let want = b.motion_valid_hinted(&p, &q, 32.0, &mut CheckScratch::default());
+            assert_eq!(b.motion_valid_hinted(&p, &q, 32.0, &mut scratch), want);
+        }
     }
 
     #[test]
