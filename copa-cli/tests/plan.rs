@@ -10,6 +10,13 @@ fn copa(args: &[&str]) -> std::process::Output {
         .expect("copa runs")
 }
 
+/// `copa plan --scene SCENE --request REQUEST` with `extra` arguments after them.
+fn plan(scene: &str, request: &str, extra: &[&str]) -> std::process::Output {
+    let mut args = vec!["plan", "--scene", scene, "--request", request];
+    args.extend_from_slice(extra);
+    copa(&args)
+}
+
 fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
 }
@@ -53,7 +60,7 @@ const GOAL: [f64; 7] = [0.9, 0.5, 0.0, -1.6, 0.0, 2.1, 0.785];
 fn plans_around_a_wall() {
     let scene = write("wall_scene.yaml", WALL_SCENE);
     let req = write("wall_request.yaml", &request(START, GOAL));
-    let out = copa(&["plan", "--scene", &scene, "--request", &req, "--seed", "4"]);
+    let out = plan(&scene, &req, &["--seed", "4"]);
     let stdout = text(&out.stdout);
     assert!(out.status.success(), "{}\n{stdout}", text(&out.stderr));
     for want in [
@@ -66,18 +73,7 @@ fn plans_around_a_wall() {
         assert!(stdout.contains(want), "missing {want:?} in\n{stdout}");
     }
     let json_out = write("plan_out.json", "");
-    let out = copa(&[
-        "plan",
-        "--scene",
-        &scene,
-        "--request",
-        &req,
-        "--seed",
-        "4",
-        "--json",
-        "--out",
-        &json_out,
-    ]);
+    let out = plan(&scene, &req, &["--seed", "4", "--json", "--out", &json_out]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
     assert_eq!(v["plan"]["report"]["status"], "solved");
@@ -89,16 +85,7 @@ fn plans_around_a_wall() {
         serde_json::from_str(&std::fs::read_to_string(&json_out).expect("out file")).expect("json");
     assert_eq!(file, v);
     // Same seed, same plan.
-    let again = copa(&[
-        "plan",
-        "--scene",
-        &scene,
-        "--request",
-        &req,
-        "--seed",
-        "4",
-        "--json",
-    ]);
+    let again = plan(&scene, &req, &["--seed", "4", "--json"]);
     let w: serde_json::Value = serde_json::from_slice(&again.stdout).expect("json");
     assert_eq!(v["plan"]["path"], w["plan"]["path"]);
 }
@@ -110,7 +97,7 @@ fn start_in_collision_exits_3_and_names_the_contact() {
         "collide_request.yaml",
         &request([0.0, 0.5, 0.0, -1.6, 0.0, 2.1, 0.785], GOAL),
     );
-    let out = copa(&["plan", "--scene", &scene, "--request", &req]);
+    let out = plan(&scene, &req, &[]);
     assert_eq!(out.status.code(), Some(3), "{}", text(&out.stderr));
     let stdout = text(&out.stdout);
     assert!(stdout.contains("start in collision"), "{stdout}");
@@ -122,7 +109,7 @@ fn start_in_collision_exits_3_and_names_the_contact() {
 fn bad_input_exits_2_with_file_and_line() {
     let scene = write("broken_scene.yaml", "world:\n  collision_objects: [\n");
     let req = write("ok_request.yaml", &request(START, GOAL));
-    let out = copa(&["plan", "--scene", &scene, "--request", &req]);
+    let out = plan(&scene, &req, &[]);
     assert_eq!(out.status.code(), Some(2));
     let err = text(&out.stderr);
     assert!(err.contains("broken_scene.yaml:"), "{err}");
@@ -132,7 +119,7 @@ fn bad_input_exits_2_with_file_and_line() {
         request(START, GOAL).replace("      - {joint_name: panda_joint7, position: 0.785}\n", "");
     assert_ne!(short, request(START, GOAL));
     let req = write("short_request.yaml", &short);
-    let out = copa(&["plan", "--scene", &good, "--request", &req]);
+    let out = plan(&good, &req, &[]);
     assert_eq!(out.status.code(), Some(2));
     let err = text(&out.stderr);
     assert!(
@@ -140,7 +127,7 @@ fn bad_input_exits_2_with_file_and_line() {
         "{err}"
     );
 
-    let out = copa(&["plan", "--scene", "no/such.yaml", "--request", &req]);
+    let out = plan("no/such.yaml", &req, &[]);
     assert_eq!(out.status.code(), Some(2));
     assert!(text(&out.stderr).contains("no/such.yaml"));
 }
@@ -174,7 +161,7 @@ fn fingers_beyond_their_limit_are_clamped_with_a_note_unless_kept_as_given() {
     assert!(body.contains("0.065, 0.065]"), "{body}");
     let req = write("wide_fingers_request.yaml", &body);
 
-    let out = copa(&["plan", "--scene", &scene, "--request", &req]);
+    let out = plan(&scene, &req, &[]);
     let stderr = text(&out.stderr);
     assert!(out.status.success(), "{stderr}\n{}", text(&out.stdout));
     assert!(
@@ -185,14 +172,7 @@ fn fingers_beyond_their_limit_are_clamped_with_a_note_unless_kept_as_given() {
         "{stderr}"
     );
 
-    let out = copa(&[
-        "plan",
-        "--scene",
-        &scene,
-        "--request",
-        &req,
-        "--fingers-as-given",
-    ]);
+    let out = plan(&scene, &req, &["--fingers-as-given"]);
     assert_eq!(out.status.code(), Some(3), "{}", text(&out.stderr));
     let stdout = text(&out.stdout);
     assert!(stdout.contains("start in collision"), "{stdout}");
@@ -220,7 +200,7 @@ world:
     let scene = write("table_scene.yaml", TABLE_SCENE);
     let goal = [0.9, 0.0, 0.0, -0.0692, 0.0, 1.0, 0.785];
     let req = write("past_limit_request.yaml", &request(START, goal));
-    let out = copa(&["plan", "--scene", &scene, "--request", &req]);
+    let out = plan(&scene, &req, &[]);
     assert_eq!(out.status.code(), Some(3), "{}", text(&out.stderr));
     let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
     assert!(
@@ -233,16 +213,11 @@ world:
     );
 
     // The tolerance the note names is enough: the trajectory ends on the limit.
-    let out = copa(&[
-        "plan",
-        "--scene",
+    let out = plan(
         &scene,
-        "--request",
         &req,
-        "--goal-limit-tolerance",
-        "0.0006",
-        "--json",
-    ]);
+        &["--goal-limit-tolerance", "0.0006", "--json"],
+    );
     assert!(out.status.success(), "{}", text(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
     let positions = v["plan"]["trajectory"]["positions"]
