@@ -7,8 +7,8 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use clap::Args;
 use copa_plan::{
-    Checker, PANDA_FINGER_JOINT as FINGER, PlanStatus, PlannerSettings, RobotCollision, Sampler,
-    load_request, load_scene, path_length,
+    Checker, PANDA_FINGER_JOINT as FINGER, PlannerSettings, RobotCollision, Sampler, load_request,
+    load_scene, path_length,
 };
 
 use crate::exit::{bad, infeasible};
@@ -147,23 +147,9 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     }
     if let Some(d) = plan.report.status.goal_beyond_limit() {
         // A goal just past a limit (MotionBenchMaker has goals 0.002 rad beyond joint 4's) can
-        // be planned to the limit instead: say how, with the tolerance in 1e-4 steps, the
-        // smallest that moves it (the float sums the planner compares are checked here too).
-        let mut tol = (d * 1e4 - 1e-6).ceil().max(1.0) / 1e4;
-        if let PlanStatus::GoalOutsideLimits {
-            value,
-            lower,
-            upper,
-            ..
-        } = &plan.report.status
-        {
-            for _ in 0..100 {
-                if *value >= lower - tol && *value <= upper + tol {
-                    break;
-                }
-                tol += 1e-4;
-            }
-        }
+        // be planned to the limit instead: say how, with the distance rounded up to 1e-4 (the
+        // planner's comparison allows for the rounding of the decimal).
+        let tol = (d * 1e4 - 1e-6).ceil().max(1.0) / 1e4;
         eprintln!(
             "note: --goal-limit-tolerance {tol:.4} moves goals up to {tol:.4} outside a limit onto it (the trajectory then ends up to that far from the requested goal)"
         );

@@ -48,7 +48,9 @@ pub struct PlannerSettings {
     /// as search 0 succeeds. 1 runs only search 0.
     pub threads: usize,
     /// Goals within this distance outside a joint limit (radians) are moved onto the limit;
-    /// beyond it they are reported as [`PlanStatus::GoalOutsideLimits`].
+    /// beyond it they are reported as [`PlanStatus::GoalOutsideLimits`]. A positive tolerance
+    /// also covers a distance that exceeds it by a rounding (1e-9), so a tolerance written to a
+    /// few decimals covers a distance printed to them.
     pub goal_limit_tolerance: f64,
     /// Most random shortcut attempts of [`crate::simplify`] (it stops sooner after a run of
     /// attempts without gain).
@@ -725,10 +727,12 @@ pub fn rrt_connect(
         let mut q = goal.clone();
         for (i, v) in q.iter_mut().enumerate() {
             let (lo, hi) = (chain.lower()[i], chain.upper()[i]);
+            // Rounding slack: see `goal_limit_tolerance`.
             let tol = settings.goal_limit_tolerance;
-            if *v < lo && *v >= lo - tol {
+            let within = |excess: f64| tol > 0.0 && excess <= tol + 1e-9;
+            if *v < lo && within(lo - *v) {
                 *v = lo;
-            } else if *v > hi && *v <= hi + tol {
+            } else if *v > hi && within(*v - hi) {
                 *v = hi;
             }
         }

@@ -271,6 +271,19 @@ fn goal_outcomes_and_timeout() {
     let r = rrt_connect(&checker, &start, &[near], &settings).expect("plan");
     assert!(r.solved(), "{}", r.status);
     assert_eq!(r.path.last().map(|q| q[3]), Some(-0.0698));
+    // A tolerance written to a few decimals covers the distance printed to them; a distance
+    // beyond it by more than a rounding is refused.
+    let settings = PlannerSettings {
+        goal_limit_tolerance: 0.0006,
+        ..settings
+    };
+    let mut just = goal.clone();
+    just[3] = -0.0698 + 0.0006 + 1e-12;
+    let r = rrt_connect(&checker, &start, &[just.clone()], &settings).expect("plan");
+    assert!(r.solved(), "{}", r.status);
+    just[3] += 1e-6;
+    let r = rrt_connect(&checker, &start, &[just], &settings).expect("plan");
+    assert!(r.status.goal_beyond_limit().is_some(), "{}", r.status);
     // A bad goal among good ones is skipped; the path reaches the good one.
     let r = rrt_connect(
         &checker,
