@@ -646,7 +646,9 @@ fn run_ompl(
 #[derive(Debug, Default)]
 struct Stats {
     problems: usize,
-    declared: usize,
+    /// Not planned: a start or goal in collision in copa's model.
+    in_collision: usize,
+    /// Not planned: the start, or every goal, outside the joint limits.
     outside_limits: usize,
     solved: usize,
     median_us: f64,
@@ -676,7 +678,7 @@ fn stats<'a>(outcomes: impl Iterator<Item = &'a Outcome>) -> Stats {
         .collect();
     Stats {
         problems: all.len(),
-        declared: all
+        in_collision: all
             .iter()
             .filter(|o| o.declared && !o.outside_limits)
             .count(),
@@ -725,7 +727,7 @@ fn report(outcomes: &[Outcome], declared: &[Declared], peer_version: &str, offic
             "{:18} {:>5} {:>5} {:>5} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>6.2} -> {:>4.2} {:>5} {:>5}/{:<5} {:>10.1} {:>8.1}",
             name,
             s.problems,
-            s.declared,
+            s.in_collision,
             s.outside_limits,
             s.solved,
             s.median_us,
@@ -798,7 +800,7 @@ fn report(outcomes: &[Outcome], declared: &[Declared], peer_version: &str, offic
         "{{\"bench\":\"planning\",\"problems\":{},\"solved\":{},\"goals_in_collision\":{},\"goals_outside_limits\":{},\"median_us\":{:.1},\"mean_us\":{:.1},\"p95_us\":{:.1},\"simplify_median_us\":{:.1},\"peer\":\"ompl-rrtconnect\",\"peer_solved\":{},\"peer_median_us\":{:.1},\"speedup_median\":{:.1}}}",
         total.problems,
         total.solved,
-        total.declared,
+        total.in_collision,
         total.outside_limits,
         total.median_us,
         total.mean_us,

@@ -441,6 +441,11 @@ pub struct Checker {
 /// The source of [`Checker`] geometry numbers.
 static GEOMETRY: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
+/// A [`Checker`] geometry number not given before.
+fn new_geometry() -> u64 {
+    GEOMETRY.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+}
+
 /// Most groups of a link that [`GroupLanes`] holds (the most [`Checker::group_masks`] takes).
 const GROUP_LANES: usize = 32;
 
@@ -605,7 +610,7 @@ impl Checker {
         if n == self.attached.len() {
             return false;
         }
-        self.geometry = GEOMETRY.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.geometry = new_geometry();
         true
     }
 
@@ -750,7 +755,7 @@ impl Checker {
 
     /// Recomputes the pair lists after a change of the allowed collisions or attachments.
     fn refresh(&mut self) {
-        self.geometry = GEOMETRY.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.geometry = new_geometry();
         let links = &self.robot.links;
         self.bound_r = links.iter().map(|l| l.bound[3]).collect();
         self.group_lanes = links.iter().map(GroupLanes::of).collect();
