@@ -19,11 +19,28 @@ pub struct Infeasible(pub anyhow::Error);
 #[derive(Debug)]
 pub struct ProviderFailure(pub anyhow::Error);
 
+/// An error and its causes, joined by `: `, each cause left out when the text before it already
+/// says it (errors such as "FILE: OS ERROR" name their source in their own message).
+pub fn message(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let s = cause.to_string();
+        if out.contains(&s) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&s);
+    }
+    out
+}
+
 macro_rules! wrapper {
     ($t:ty) => {
         impl std::fmt::Display for $t {
             fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-                write!(f, "{:#}", self.0)
+                f.write_str(&message(&self.0))
             }
         }
         impl std::error::Error for $t {}

@@ -129,7 +129,10 @@ fn bad_input_exits_2_with_file_and_line() {
 
     let out = plan("no/such.yaml", &req, &[]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("no/such.yaml"));
+    let err = text(&out.stderr);
+    assert!(err.contains("no/such.yaml"), "{err}");
+    // The operating system's reason once, though both the error and its source say it.
+    assert_eq!(err.matches("os error 2").count(), 1, "{err}");
 }
 
 /// Slabs beside the fingertips at the ready pose: clear of fingers open at their 0.04 m limit,
