@@ -13,6 +13,7 @@ mod exit;
 mod parts;
 mod perceive;
 mod plan;
+mod plan_mcap;
 mod robot;
 mod run;
 mod solve;

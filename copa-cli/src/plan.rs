@@ -12,6 +12,7 @@ use copa_plan::{
 };
 
 use crate::exit::{bad, infeasible};
+use crate::plan_mcap::PlanMcap;
 
 /// Flags of `copa plan`.
 #[derive(Debug, Args)]
@@ -50,6 +51,10 @@ pub struct PlanArgs {
     /// (MotionBenchMaker's requests open the fingers to 0.065 m; the limit is 0.04 m).
     #[arg(long)]
     fingers_as_given: bool,
+    /// Also write a Foxglove MCAP of the scene, the arm at the start and goals (its collision
+    /// spheres, links in contact in red) and the planned motion.
+    #[arg(long, value_name = "FILE")]
+    mcap: Option<PathBuf>,
     /// Trajectory sampling rate (Hz).
     #[arg(long, default_value_t = 100.0, value_name = "HZ")]
     rate: f64,
@@ -98,6 +103,12 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         ..PlannerSettings::default()
     };
     settings.validate().map_err(bad)?;
+    let mcap = a
+        .mcap
+        .as_deref()
+        .map(PlanMcap::create)
+        .transpose()
+        .map_err(bad)?;
     let plan = copa_plan::plan(&checker, &start, &goals, &settings)?;
     let json = serde_json::json!({
         "scene": a.scene.display().to_string(),
@@ -109,6 +120,9 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     if let Some(out) = &a.out {
         std::fs::write(out, format!("{json}\n"))
             .with_context(|| format!("writing {}", out.display()))?;
+    }
+    if let Some(m) = mcap {
+        m.write(&scene, checker.robot(), &start, &goals, &plan)?;
     }
     let mut o = std::io::stdout().lock();
     if a.json {

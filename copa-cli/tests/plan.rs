@@ -135,6 +135,124 @@ fn bad_input_exits_2_with_file_and_line() {
     assert_eq!(err.matches("os error 2").count(), 1, "{err}");
 }
 
+/// The messages of an MCAP file, topic by topic: `(log time, JSON)`.
+fn mcap_messages(path: &str) -> std::collections::BTreeMap<String, Vec<(u64, serde_json::Value)>> {
+    let bytes = std::fs::read(path).expect("mcap file");
+    let mut out = std::collections::BTreeMap::<String, Vec<_>>::new();
+    for m in mcap::MessageStream::new(&bytes).expect("mcap") {
+        let m = m.expect("message");
+        let v = serde_json::from_slice(&m.data).expect("json message");
+        out.entry(m.channel.topic.clone())
+            .or_default()
+            .push((m.log_time, v));
+    }
+    out
+}
+
+/// The spheres of every entity of a `foxglove.SceneUpdate`, and how many are red.
+fn spheres(update: &serde_json::Value) -> (usize, usize) {
+    let mut all = 0;
+    let mut red = 0;
+    for e in update["entities"].as_array().expect("entities") {
+        for s in e["spheres"].as_array().expect("spheres") {
+            all += 1;
+            if s["color"]["r"] == 1.0 && s["color"]["g"].as_f64() < Some(0.2) {
+                red += 1;
+            }
+        }
+    }
+    (all, red)
+}
+
+#[test]
+fn mcap_output_draws_the_scene_the_arm_and_the_motion() {
+    let scene = write("wall_scene_mcap.yaml", WALL_SCENE);
+    let req = write("wall_request_mcap.yaml", &request(START, GOAL));
+    let file = write("wall_plan.mcap", "");
+    let out = plan(&scene, &req, &["--seed", "4", "--json", "--mcap", &file]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let traj = &v["plan"]["trajectory"];
+    let times = traj["times"].as_array().expect("times");
+    let m = mcap_messages(&file);
+    let topics: Vec<&str> = m.keys().map(String::as_str).collect();
+    assert_eq!(
+        topics,
+        [
+            "/plan/arm",
+            "/plan/goals",
+            "/plan/hand_path",
+            "/plan/joints",
+            "/plan/start",
+            "/plan/world"
+        ]
+    );
+    // The world: the scene's boxes where the scene puts them.
+    let world = &m["/plan/world"][0].1["entities"];
+    let wall = world
+        .as_array()
+        .expect("entities")
+        .iter()
+        .find(|e| e["id"] == "wall")
+        .expect("the wall");
+    let cube = &wall["cubes"][0];
+    for (k, want) in [("x", 0.04), ("y", 0.24), ("z", 0.8)] {
+        assert!((cube["size"][k].as_f64().expect("size") - want).abs() < 1e-9);
+    }
+    assert!((cube["pose"]["position"]["x"].as_f64().expect("x") - 0.45).abs() < 1e-9);
+    // The arm at every sample, stamped with the sample's time; the joints end at the goal.
+    for topic in ["/plan/arm", "/plan/joints"] {
+        assert_eq!(m[topic].len(), times.len(), "{topic}");
+        for ((stamp, _), t) in m[topic].iter().zip(times) {
+            let t = t.as_f64().expect("time");
+            assert_eq!(*stamp, (t * 1e9).round() as u64, "{topic}");
+        }
+    }
+    let (arm, red) = spheres(&m["/plan/arm"][0].1);
+    assert!(arm > 30, "{arm} coarse spheres");
+    assert_eq!(red, 0);
+    let last = &m["/plan/joints"].last().expect("joints").1;
+    for (x, g) in last["position"]
+        .as_array()
+        .expect("position")
+        .iter()
+        .zip(GOAL)
+    {
+        assert!((x.as_f64().expect("joint") - g).abs() < 1e-9);
+    }
+    assert_eq!(last["name"][0], "panda_joint1");
+    let path = &m["/plan/hand_path"][0].1["entities"][0]["lines"][0]["points"];
+    assert_eq!(path.as_array().expect("points").len(), times.len());
+    // The start and the goal with the fine spheres, more than the coarse ones, none red.
+    for topic in ["/plan/start", "/plan/goals"] {
+        let (n, red) = spheres(&m[topic][0].1);
+        assert!(n > 10 * arm, "{topic}: {n} spheres");
+        assert_eq!(red, 0, "{topic}");
+    }
+}
+
+#[test]
+fn mcap_output_of_a_goal_in_collision_shows_the_links_in_contact() {
+    let scene = write("wall_scene_mcap2.yaml", WALL_SCENE);
+    let hit = [0.0, 0.5, 0.0, -1.6, 0.0, 2.1, 0.785];
+    let req = write("wall_goal_hit.yaml", &request(START, hit));
+    let file = write("wall_goal_hit.mcap", "");
+    let out = plan(&scene, &req, &["--mcap", &file]);
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out.stderr));
+    let m = mcap_messages(&file);
+    assert!(!m.contains_key("/plan/arm"), "no motion without a plan");
+    let (n, red) = spheres(&m["/plan/goals"][0].1);
+    assert!(red > 0 && red < n, "{red} of {n} goal spheres red");
+    assert_eq!(spheres(&m["/plan/start"][0].1).1, 0);
+
+    // An unusable path stops the command before it plans.
+    let out = plan(&scene, &req, &["--mcap", "no/such/dir/plan.mcap"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert!(err.contains("no/such/dir/plan.mcap"), "{err}");
+    assert!(text(&out.stdout).is_empty());
+}
+
 /// Slabs beside the fingertips at the ready pose: clear of fingers open at their 0.04 m limit,
 /// in the way of fingers at the 0.065 m MotionBenchMaker's requests give.
 const SLAB_SCENE: &str = r#"

@@ -102,6 +102,16 @@ pub struct Pose {
     pub orientation: Quaternion,
 }
 
+impl From<nalgebra::Vector3<f64>> for Vector3 {
+    fn from(v: nalgebra::Vector3<f64>) -> Vector3 {
+        Vector3 {
+            x: v.x,
+            y: v.y,
+            z: v.z,
+        }
+    }
+}
+
 impl Pose {
     /// The pose of an isometry.
     pub fn from_isometry(iso: &nalgebra::Isometry3<f64>) -> Pose {
@@ -134,6 +144,13 @@ pub struct Color {
     pub b: f64,
     /// Alpha.
     pub a: f64,
+}
+
+impl Color {
+    /// The colour of red, green, blue and alpha.
+    pub const fn rgba(r: f64, g: f64, b: f64, a: f64) -> Color {
+        Color { r, g, b, a }
+    }
 }
 
 /// `foxglove.RawImage`.
@@ -325,6 +342,21 @@ pub struct SpherePrimitive {
     pub color: Color,
 }
 
+/// A cylinder (or a truncated cone) about the pose's z axis, centred on the pose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct CylinderPrimitive {
+    /// Centre and orientation (the flat faces are perpendicular to z).
+    pub pose: Pose,
+    /// The bounding box: diameters along x and y, height along z, metres.
+    pub size: Vector3,
+    /// Diameter of the bottom face (lowest z) over the box's, 0 to 1.
+    pub bottom_scale: f64,
+    /// Diameter of the top face over the box's, 0 to 1.
+    pub top_scale: f64,
+    /// Colour.
+    pub color: Color,
+}
+
 /// Lines: `type` 0 = strip, 1 = loop, 2 = list of segments.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct LinePrimitive {
@@ -385,10 +417,33 @@ pub struct SceneEntity {
     pub cubes: Vec<CubePrimitive>,
     /// Spheres.
     pub spheres: Vec<SpherePrimitive>,
+    /// Cylinders.
+    #[serde(default)]
+    pub cylinders: Vec<CylinderPrimitive>,
     /// Lines.
     pub lines: Vec<LinePrimitive>,
     /// Labels.
     pub texts: Vec<TextPrimitive>,
+}
+
+impl SceneEntity {
+    /// An entity with no primitives, shown until replaced.
+    pub fn new(stamp_ns: u64, frame_id: &str, id: &str) -> SceneEntity {
+        SceneEntity {
+            timestamp: Time::from_ns(stamp_ns),
+            frame_id: frame_id.into(),
+            id: id.into(),
+            lifetime: Duration::default(),
+            frame_locked: false,
+            metadata: Vec::new(),
+            arrows: Vec::new(),
+            cubes: Vec::new(),
+            spheres: Vec::new(),
+            cylinders: Vec::new(),
+            lines: Vec::new(),
+            texts: Vec::new(),
+        }
+    }
 }
 
 /// `foxglove.SceneUpdate`.

@@ -25,9 +25,9 @@ use crate::CaptureError;
 use crate::cdr;
 use crate::folder::CameraFrame;
 use crate::foxglove::{
-    self, ArrowPrimitive, CameraCalibration, Color, CubePrimitive, Duration, FrameTransform,
-    FrameTransforms, KeyValuePair, LinePrimitive, PackedElementField, PointCloud, Pose, RawImage,
-    SceneEntity, SceneUpdate, SpherePrimitive, TextPrimitive, Time, to_b64,
+    self, ArrowPrimitive, CameraCalibration, Color, CubePrimitive, FrameTransform, FrameTransforms,
+    KeyValuePair, LinePrimitive, PackedElementField, PointCloud, Pose, RawImage, SceneEntity,
+    SceneUpdate, SpherePrimitive, TextPrimitive, Time, to_b64,
 };
 use crate::messages::{CameraInfoMsg, ImageMsg, JointStateMsg, TransformMsg};
 use crate::plan::{ElementKind, Plan};
@@ -351,15 +351,11 @@ pub struct FoxgloveWriter {
 }
 
 fn color(r: f64, g: f64, b: f64, a: f64) -> Color {
-    Color { r, g, b, a }
+    Color::rgba(r, g, b, a)
 }
 
 fn v3(p: Vector3<f64>) -> foxglove::Vector3 {
-    foxglove::Vector3 {
-        x: p.x,
-        y: p.y,
-        z: p.z,
-    }
+    p.into()
 }
 
 /// Line segments of a parallel gripper in the hand frame (z = approach, y = closing), opened to
@@ -401,19 +397,7 @@ fn x_to(dir: &Vector3<f64>) -> UnitQuaternion<f64> {
 }
 
 fn entity(stamp_ns: u64, frame: &str, id: &str) -> SceneEntity {
-    SceneEntity {
-        timestamp: Time::from_ns(stamp_ns),
-        frame_id: frame.into(),
-        id: id.into(),
-        lifetime: Duration::default(),
-        frame_locked: false,
-        metadata: Vec::new(),
-        arrows: Vec::new(),
-        cubes: Vec::new(),
-        spheres: Vec::new(),
-        lines: Vec::new(),
-        texts: Vec::new(),
-    }
+    SceneEntity::new(stamp_ns, frame, id)
 }
 
 fn label(at: Vector3<f64>, text: &str) -> TextPrimitive {
@@ -566,7 +550,10 @@ impl FoxgloveWriter {
         })
     }
 
-    fn json<T: Serialize + schemars::JsonSchema>(
+    /// Writes one message of any schema copa generates (`foxglove.SceneUpdate` and the
+    /// others of [`foxglove`], or a type of the caller's) on `topic` in the `json` encoding,
+    /// with its JSON Schema named `schema`.
+    pub fn write_message<T: Serialize + schemars::JsonSchema>(
         &mut self,
         topic: &str,
         schema: &str,
@@ -604,7 +591,7 @@ impl FoxgloveWriter {
                 rotation: Pose::from_isometry(&frame.world_from_camera).orientation,
             }],
         };
-        self.json("/tf", "foxglove.FrameTransforms", stamp_ns, &tf)?;
+        self.write_message("/tf", "foxglove.FrameTransforms", stamp_ns, &tf)?;
         let info = camera_info_msg(stamp_ns, &optical, &frame.camera);
         let calibration = CameraCalibration {
             timestamp: time,
@@ -617,7 +604,7 @@ impl FoxgloveWriter {
             r: info.r.to_vec(),
             p: info.p.to_vec(),
         };
-        self.json(
+        self.write_message(
             &format!("/{camera}/calibration"),
             "foxglove.CameraCalibration",
             stamp_ns,
@@ -642,7 +629,7 @@ impl FoxgloveWriter {
                 step: msg.step,
                 data: to_b64(&msg.data),
             };
-            self.json(&topic, "foxglove.RawImage", stamp_ns, &raw)?;
+            self.write_message(&topic, "foxglove.RawImage", stamp_ns, &raw)?;
         }
         // The cloud: x y z float32 and r g b a uint8, 16 bytes a point.
         let s = self.options.cloud_stride;
@@ -687,7 +674,7 @@ impl FoxgloveWriter {
             ],
             data: to_b64(&data),
         };
-        self.json(
+        self.write_message(
             &format!("/{camera}/points"),
             "foxglove.PointCloud",
             stamp_ns,
@@ -718,14 +705,14 @@ impl FoxgloveWriter {
             frame(format!("pose_{i}"), &p.pose);
         }
         if !transforms.is_empty() {
-            self.json(
+            self.write_message(
                 "/tf",
                 "foxglove.FrameTransforms",
                 stamp_ns,
                 &FrameTransforms { transforms },
             )?;
         }
-        self.json(
+        self.write_message(
             "/plan/scene",
             "foxglove.SceneUpdate",
             stamp_ns,
