@@ -74,6 +74,50 @@ fn the_readme_example_writes_a_checked_plan() {
         "{}",
         String::from_utf8_lossy(&info.stderr)
     );
+    // The MCAP draws the arm at every trajectory point, from the scene's time on, reaching P2.
+    let bytes = std::fs::read(out.join("plan.mcap")).expect("plan.mcap");
+    let mut scene_stamp = None;
+    let mut arm = Vec::new();
+    let mut joints = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).expect("mcap") {
+        let m = m.expect("message");
+        let v: serde_json::Value = serde_json::from_slice(&m.data).expect("json");
+        match m.channel.topic.as_str() {
+            "/plan/scene" => scene_stamp = Some(m.log_time),
+            "/plan/arm" => arm.push((m.log_time, v)),
+            "/plan/joints" => joints.push(v),
+            _ => {}
+        }
+    }
+    let t0 = scene_stamp.expect("the plan's scene");
+    assert_eq!(arm.len(), traj.points.len());
+    assert_eq!(joints.len(), traj.points.len());
+    for ((stamp, _), p) in arm.iter().zip(&traj.points) {
+        assert_eq!(*stamp, t0 + (p.time_s * 1e9).round() as u64);
+    }
+    let nearest = arm.last().expect("arm").1["entities"][0]["spheres"]
+        .as_array()
+        .expect("spheres")
+        .iter()
+        .map(|s| {
+            let c = &s["pose"]["position"];
+            ["x", "y", "z"]
+                .iter()
+                .zip(hand)
+                .map(|(k, h)| (c[k].as_f64().expect("coordinate") - h).powi(2))
+                .sum::<f64>()
+                .sqrt()
+                - s["size"]["x"].as_f64().expect("diameter") / 2.0
+        })
+        .fold(f64::INFINITY, f64::min);
+    // The hand's point lies between the fingertips, at most a finger's width from its spheres.
+    assert!(
+        nearest < 0.03,
+        "the arm's last spheres are {nearest} m from the hand"
+    );
+    let q: Vec<f64> = serde_json::from_value(joints.last().expect("joints")["position"].clone())
+        .expect("positions");
+    assert_eq!(q, last.positions);
     // The transcript of this run replays itself.
     assert!(out.join("transcript.jsonl").is_file());
 }

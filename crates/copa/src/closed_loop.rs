@@ -555,11 +555,19 @@ pub fn plan_document(
     plan
 }
 
-/// Writes the Foxglove MCAP of a plan: every camera of the observation and the plan's scene.
+/// Writes the Foxglove MCAP of a plan: every camera of the observation, the plan's scene and,
+/// when it has a trajectory, the arm's motion (`robot`'s coarse spheres on `/plan/arm` and the
+/// joints on `/plan/joints` at every sample, from the observation's time on; see
+/// [`crate::arm_scene::write_motion`]).
 ///
 /// # Errors
 /// [`PipelineError::Component`] (stage output) naming the file.
-pub fn write_foxglove(path: &Path, obs: &Observation, plan: &Plan) -> Result<(), PipelineError> {
+pub fn write_foxglove(
+    path: &Path,
+    obs: &Observation,
+    plan: &Plan,
+    robot: &RobotCollision,
+) -> Result<(), PipelineError> {
     let out = |e: copa_capture::CaptureError| component(Stage::Output, e);
     let mut w = FoxgloveWriter::create(
         path,
@@ -574,6 +582,18 @@ pub fn write_foxglove(path: &Path, obs: &Observation, plan: &Plan) -> Result<(),
             .map_err(out)?;
     }
     w.write_plan(obs.stamp_ns, plan).map_err(out)?;
+    if let Some(t) = &plan.trajectory {
+        let times: Vec<f64> = t.points.iter().map(|p| p.time_s).collect();
+        let positions: Vec<Vec<f64>> = t.points.iter().map(|p| p.positions.clone()).collect();
+        let velocities: Vec<Vec<f64>> = t.points.iter().map(|p| p.velocities.clone()).collect();
+        let motion = crate::arm_scene::Motion {
+            joint_names: &t.joint_names,
+            times: &times,
+            positions: &positions,
+            velocities: &velocities,
+        };
+        crate::arm_scene::write_motion(&mut w, &obs.world_frame, obs.stamp_ns, robot, &[], motion)?;
+    }
     w.finish().map_err(out)
 }
 
@@ -888,7 +908,7 @@ pub fn run_capture<V: Vlm>(
         r.trace.write_images(images).map_err(|e| keep(e, &r))?;
         plan.write(&dir.join("plan.json"))
             .map_err(|e| keep(component(Stage::Output, e), &r))?;
-        write_foxglove(&dir.join("plan.mcap"), obs, &plan).map_err(|e| keep(e, &r))?;
+        write_foxglove(&dir.join("plan.mcap"), obs, &plan, &robot).map_err(|e| keep(e, &r))?;
     }
     Ok(CaptureRun {
         run: r,

@@ -29,6 +29,7 @@
 //! settings ([`PipelineSettings::seeded`]): the same view, answers and seed give the same plan.
 #![warn(missing_docs)]
 
+pub mod arm_scene;
 pub mod closed_loop;
 pub mod draw;
 mod error;
