@@ -42,7 +42,8 @@ enum Command {
     Perceive(perceive::PerceiveArgs),
     /// Solve CoPa spatial constraints for the grasped object's motion and the resulting hand poses.
     Solve(solve::SolveArgs),
-    /// Plan a collision-free joint trajectory for the Panda in a MoveIt scene (RRT-Connect).
+    /// Plan a collision-free joint trajectory for the Panda (or another URDF arm, with --urdf) in
+    /// a MoveIt scene (RRT-Connect).
     Plan(plan::PlanArgs),
     /// Robot-model tools: fit collision spheres, forward and inverse kinematics.
     #[command(subcommand)]

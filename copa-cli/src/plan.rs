@@ -55,9 +55,66 @@ pub struct PlanArgs {
     /// spheres, links in contact in red) and the planned motion.
     #[arg(long, value_name = "FILE")]
     mcap: Option<PathBuf>,
+    /// Plan for this robot instead of the shipped Panda (its chain from `--base` to `--tip`,
+    /// collision spheres from `--spheres`).
+    #[arg(long, value_name = "FILE", requires_all = ["spheres", "tip"])]
+    urdf: Option<PathBuf>,
+    /// The robot's collision spheres, as `copa robot fit-collision` writes them (with `--urdf`).
+    #[arg(long, value_name = "FILE", requires = "urdf")]
+    spheres: Option<PathBuf>,
+    /// The robot's SRDF: the link pairs that never touch (with `--urdf`).
+    #[arg(long, value_name = "FILE", requires = "urdf")]
+    srdf: Option<PathBuf>,
+    /// Base link of the planned chain (with `--urdf`; the robot's root by default).
+    #[arg(long, value_name = "LINK", requires = "urdf")]
+    base: Option<String>,
+    /// Tip link of the planned chain (with `--urdf`).
+    #[arg(long, value_name = "LINK", requires = "urdf")]
+    tip: Option<String>,
+    /// Acceleration limits of the chain's joints, comma separated (one value for every joint,
+    /// or one per joint; rad/s^2 or m/s^2). The URDF gives no acceleration limits: the Panda's
+    /// published ones are used for the Panda, 10 for a robot given with `--urdf`.
+    #[arg(long, value_name = "LIST", value_delimiter = ',')]
+    acceleration_limits: Vec<f64>,
     /// Trajectory sampling rate (Hz).
     #[arg(long, default_value_t = 100.0, value_name = "HZ")]
     rate: f64,
+}
+
+/// The robot to plan for: the shipped Panda, or the one `--urdf` names, with the acceleration
+/// limits given.
+fn load_robot(a: &PlanArgs) -> Result<RobotCollision> {
+    let robot = match (&a.urdf, &a.spheres, &a.tip) {
+        (Some(urdf), Some(spheres), Some(tip)) => {
+            let base = match &a.base {
+                Some(b) => b.clone(),
+                None => {
+                    let r = copa_robot::Robot::from_urdf_file(urdf).map_err(bad)?;
+                    r.links()[r.root()].name.clone()
+                }
+            };
+            RobotCollision::from_files(urdf, a.srdf.as_deref(), spheres, &base, tip).map_err(bad)?
+        }
+        // clap requires --spheres and --tip with --urdf.
+        _ => RobotCollision::panda().context("loading the shipped Panda")?,
+    };
+    if a.acceleration_limits.is_empty() {
+        return Ok(robot);
+    }
+    let dof = robot.dof();
+    let limits = match a.acceleration_limits[..] {
+        [one] => vec![one; dof],
+        ref many if many.len() == dof => many.to_vec(),
+        ref many => {
+            return Err(bad(anyhow::anyhow!(
+                "--acceleration-limits: {} values for a chain of {dof} joints (give one, or {dof})",
+                many.len()
+            )));
+        }
+    };
+    robot
+        .with_acceleration_limits(limits)
+        .map_err(|e| bad(anyhow::anyhow!("--acceleration-limits: {e}")))
 }
 
 /// Runs `copa plan`.
@@ -67,8 +124,11 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     if !(a.max_time.is_finite() && a.max_time > 0.0 && a.max_time < 1e6) {
         return Err(bad(anyhow::anyhow!("--max-time must be positive")));
     }
-    let mut robot = RobotCollision::panda().context("loading the shipped Panda")?;
-    if let Some(f) = request.start_value(FINGER) {
+    let mut robot = load_robot(a)?;
+    if let Some(f) = request
+        .start_value(FINGER)
+        .filter(|_| robot.joint_value(FINGER).is_some())
+    {
         robot = if a.fingers_as_given {
             robot.with_joint_value_unclamped(FINGER, f)
         } else {
