@@ -145,6 +145,20 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         }
     }
     let chain = robot.chain().clone();
+    let unlimited: Vec<&str> = chain
+        .joint_names()
+        .iter()
+        .zip(robot.velocity_limits())
+        .filter(|(_, v)| !v.is_finite())
+        .map(|(n, _)| n.as_str())
+        .collect();
+    if !unlimited.is_empty() {
+        // The URDF's velocity 0 (or none) reads as no limit.
+        eprintln!(
+            "note: no velocity limit for {} in the URDF: the trajectory is timed by the acceleration limits alone there",
+            unlimited.join(", ")
+        );
+    }
     let start = request.start_arm(&chain).map_err(bad)?;
     let goals = request.goal_configs(&chain).map_err(bad)?;
     let checker = Checker::from_scene(&scene, robot).map_err(bad)?;

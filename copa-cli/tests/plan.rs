@@ -475,6 +475,24 @@ fn plans_for_a_urdf_arm_with_its_collision_spheres() {
         duration(&v)
     );
 
+    assert!(!text(&plan(&scene, &req, &arm).stderr).contains("velocity"));
+    // A joint without a velocity limit (URDF velocity 0) is timed by its acceleration alone, and
+    // the command says so.
+    let free = ARM3_URDF.replacen(r#"upper="3" velocity="2""#, r#"upper="3" velocity="0""#, 1);
+    assert_ne!(free, ARM3_URDF);
+    let free = write("arm3_free_j1.urdf", &free);
+    let out = plan(
+        &scene,
+        &req,
+        &["--urdf", &free, "--spheres", &spheres, "--tip", "tool"],
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("no velocity limit for j1 in the URDF"),
+        "{err}"
+    );
+
     // Bad robot input is named.
     let out = plan(
         &scene,
