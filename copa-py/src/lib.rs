@@ -362,6 +362,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     robot::add(m)?;
     constraints::add(m)?;
     m.add_class::<planning::PyPlanningScene>()?;
+    m.add_class::<planning::PyPlanningRobot>()?;
     m.add_function(wrap_pyfunction!(se3_exp, m)?)?;
     m.add_function(wrap_pyfunction!(se3_log, m)?)?;
     m.add_function(wrap_pyfunction!(so3_exp, m)?)?;

@@ -140,12 +140,25 @@ pub(crate) struct PyPlanningScene {
 }
 
 impl PyPlanningScene {
-    fn from_scene(scene: &Scene, finger_opening: Option<f64>) -> PyResult<Self> {
-        let mut robot = RobotCollision::panda().map_err(plan_err)?;
+    fn from_scene(
+        scene: &Scene,
+        finger_opening: Option<f64>,
+        robot: Option<&PyPlanningRobot>,
+    ) -> PyResult<Self> {
+        let mut robot = match robot {
+            Some(r) => r.robot.clone(),
+            None => RobotCollision::panda().map_err(plan_err)?,
+        };
         if let Some(f) = finger_opening {
             if !(f.is_finite() && f >= 0.0) {
                 return Err(planning_error(format!(
                     "finger_opening: expected a finite opening of at least 0 m, got {f}"
+                )));
+            }
+            if robot.joint_value(copa_plan::PANDA_FINGER_JOINT).is_none() {
+                return Err(planning_error(format!(
+                    "finger_opening: the robot has no finger joint {}",
+                    copa_plan::PANDA_FINGER_JOINT
                 )));
             }
             robot = robot
@@ -154,6 +167,96 @@ impl PyPlanningScene {
         }
         let checker = Checker::from_scene(scene, robot).map_err(plan_err)?;
         Ok(Self { checker })
+    }
+}
+
+/// The robot a :class:`PlanningScene` plans for: the shipped Panda, or another URDF arm with its
+/// collision spheres (as ``copa robot fit-collision`` writes them).
+#[pyclass(name = "PlanningRobot", module = "copa._native", frozen)]
+pub(crate) struct PyPlanningRobot {
+    robot: RobotCollision,
+}
+
+#[pymethods]
+impl PyPlanningRobot {
+    /// The shipped Panda (chain ``panda_link0`` -> ``panda_hand``, Franka's published
+    /// acceleration limits).
+    #[staticmethod]
+    fn panda() -> PyResult<Self> {
+        Ok(Self {
+            robot: RobotCollision::panda().map_err(plan_err)?,
+        })
+    }
+
+    /// The chain ``base`` (the URDF's root by default) -> ``tip`` of the arm in ``urdf``, modelled
+    /// by the spheres in ``spheres``; ``srdf`` names the link pairs that never touch. Velocity
+    /// limits come from the URDF (velocity 0 there: none); ``acceleration_limits`` is one value
+    /// for every joint or one per joint (10 by default).
+    #[staticmethod]
+    #[pyo3(signature = (urdf, *, spheres, tip, base = None, srdf = None, acceleration_limits = None))]
+    fn from_urdf(
+        py: Python<'_>,
+        urdf: PathBuf,
+        spheres: PathBuf,
+        tip: &str,
+        base: Option<String>,
+        srdf: Option<PathBuf>,
+        acceleration_limits: Option<Vec<f64>>,
+    ) -> PyResult<Self> {
+        let robot = py.detach(|| -> Result<RobotCollision, String> {
+            let base = match base {
+                Some(b) => b,
+                None => {
+                    let r = copa_robot::Robot::from_urdf_file(&urdf).map_err(|e| e.to_string())?;
+                    r.links()[r.root()].name.clone()
+                }
+            };
+            RobotCollision::from_files(&urdf, srdf.as_deref(), &spheres, &base, tip)
+                .map_err(|e| e.to_string())
+        });
+        let robot = robot.map_err(planning_error)?;
+        let Some(limits) = acceleration_limits else {
+            return Ok(Self { robot });
+        };
+        let dof = robot.dof();
+        let limits = match limits[..] {
+            [one] => vec![one; dof],
+            _ => limits,
+        };
+        let robot = robot.with_acceleration_limits(limits).map_err(|e| {
+            planning_error(format!(
+                "acceleration_limits: {e} (one value for every joint, or {dof})"
+            ))
+        })?;
+        Ok(Self { robot })
+    }
+
+    /// Degrees of freedom of the planned chain.
+    #[getter]
+    fn dof(&self) -> usize {
+        self.robot.dof()
+    }
+
+    /// Names of the planned joints, in order.
+    #[getter]
+    fn joint_names(&self) -> Vec<String> {
+        self.robot.chain().joint_names().to_vec()
+    }
+
+    /// Acceleration limits of the planned joints.
+    #[getter]
+    fn acceleration_limits(&self) -> Vec<f64> {
+        self.robot.acceleration_limits().to_vec()
+    }
+
+    fn __repr__(&self) -> String {
+        let c = self.robot.chain();
+        format!(
+            "PlanningRobot({} -> {}, {} joints)",
+            c.base(),
+            c.tip(),
+            c.dof()
+        )
     }
 }
 
@@ -224,21 +327,31 @@ impl PyPlanningScene {
     /// fingers there instead of at 0.04 m, kept as given even beyond the URDF's limit, as MoveIt
     /// does with a request's start state.
     #[staticmethod]
-    #[pyo3(signature = (path, *, finger_opening = None))]
-    fn from_file(py: Python<'_>, path: PathBuf, finger_opening: Option<f64>) -> PyResult<Self> {
+    #[pyo3(signature = (path, *, finger_opening = None, robot = None))]
+    fn from_file(
+        py: Python<'_>,
+        path: PathBuf,
+        finger_opening: Option<f64>,
+        robot: Option<PyRef<'_, PyPlanningRobot>>,
+    ) -> PyResult<Self> {
         let scene = py
             .detach(|| copa_plan::moveit::load_scene(&path))
             .map_err(plan_err)?;
-        Self::from_scene(&scene, finger_opening)
+        Self::from_scene(&scene, finger_opening, robot.as_deref())
     }
 
     /// Parses MoveIt PlanningScene YAML text; `name` names it in error messages.
     /// `finger_opening` as for `from_file`.
     #[staticmethod]
-    #[pyo3(signature = (text, *, name = "<scene>", finger_opening = None))]
-    fn from_yaml(text: &str, name: &str, finger_opening: Option<f64>) -> PyResult<Self> {
+    #[pyo3(signature = (text, *, name = "<scene>", finger_opening = None, robot = None))]
+    fn from_yaml(
+        text: &str,
+        name: &str,
+        finger_opening: Option<f64>,
+        robot: Option<PyRef<'_, PyPlanningRobot>>,
+    ) -> PyResult<Self> {
         let scene = Scene::from_yaml_str(text, name).map_err(plan_err)?;
-        Self::from_scene(&scene, finger_opening)
+        Self::from_scene(&scene, finger_opening, robot.as_deref())
     }
 
     /// Degrees of freedom of the planned chain.

@@ -104,22 +104,63 @@ def read_mask(path: str | Path) -> npt.NDArray[np.bool_]:
 
 JointVector = npt.NDArray[np.float64] | Sequence[float]
 
-class PlanningScene:
-    """A MoveIt planning scene around copa's Franka Panda (chain panda_link0 -> panda_hand, fingers
-    open at 0.04 m), for collision checks and RRT-Connect. Joint vectors: 7 values in radians."""
+class PlanningRobot:
+    """The robot a PlanningScene plans for: the shipped Panda, or another URDF arm with its
+    collision spheres (as ``copa robot fit-collision`` writes them)."""
 
     @staticmethod
-    def from_file(path: str | Path, *, finger_opening: float | None = None) -> PlanningScene:
+    def panda() -> PlanningRobot:
+        """The shipped Panda (panda_link0 -> panda_hand, Franka's acceleration limits)."""
+
+    @staticmethod
+    def from_urdf(
+        urdf: str | Path,
+        *,
+        spheres: str | Path,
+        tip: str,
+        base: str | None = None,
+        srdf: str | Path | None = None,
+        acceleration_limits: Sequence[float] | None = None,
+    ) -> PlanningRobot:
+        """The chain base (the URDF's root by default) -> tip, modelled by the spheres; srdf
+        names the link pairs that never touch. Velocity limits from the URDF (0: none);
+        acceleration_limits: one value for every joint or one per joint (10 by default).
+        PlanningError names the file or the value that cannot be used."""
+
+    @property
+    def dof(self) -> int: ...
+    @property
+    def joint_names(self) -> list[str]: ...
+    @property
+    def acceleration_limits(self) -> list[float]: ...
+
+class PlanningScene:
+    """A MoveIt planning scene around a robot (copa's Franka Panda unless ``robot`` is given:
+    chain panda_link0 -> panda_hand, fingers open at 0.04 m), for collision checks and
+    RRT-Connect. Joint vectors: one value per planned joint (7 for the Panda), in radians."""
+
+    @staticmethod
+    def from_file(
+        path: str | Path,
+        *,
+        finger_opening: float | None = None,
+        robot: PlanningRobot | None = None,
+    ) -> PlanningScene:
         """Reads MoveIt PlanningScene YAML; SceneError names the file, line and field.
         ``finger_opening`` (metres per finger) holds the fingers there instead of at 0.04 m,
-        kept as given even beyond the URDF's limit, as MoveIt does with a request's start state."""
+        kept as given even beyond the URDF's limit, as MoveIt does with a request's start state.
+        ``robot``: the robot to plan for (the shipped Panda by default)."""
 
     @staticmethod
     def from_yaml(
-        text: str, *, name: str = "<scene>", finger_opening: float | None = None
+        text: str,
+        *,
+        name: str = "<scene>",
+        finger_opening: float | None = None,
+        robot: PlanningRobot | None = None,
     ) -> PlanningScene:
         """Parses MoveIt PlanningScene YAML text; ``name`` appears in error messages.
-        ``finger_opening`` as for ``from_file``."""
+        ``finger_opening`` and ``robot`` as for ``from_file``."""
 
     @property
     def dof(self) -> int: ...
