@@ -1,8 +1,8 @@
-//! The planner bindings: a MoveIt planning scene around the shipped Panda, with collision checks
-//! and RRT-Connect.
+//! The planner bindings: a MoveIt planning scene around the shipped Panda or another URDF arm,
+//! with collision checks and RRT-Connect.
 //!
-//! Joint vectors are the 7 arm joints of `panda_link0` -> `panda_hand` in radians, as a 1-D
-//! float64 numpy array or any sequence of numbers. Errors of copa-plan become
+//! Joint vectors are the planned chain's joints (the Panda's 7 of `panda_link0` -> `panda_hand`)
+//! in radians, as a 1-D float64 numpy array or any sequence of numbers. Errors of copa-plan become
 //! `copa.PlanningError`; unreadable or malformed scene YAML becomes `copa.SceneError`, which is
 //! also a `ValueError`.
 
@@ -128,12 +128,13 @@ fn goal_list(obj: &Bound<'_, PyAny>, dof: usize) -> PyResult<Vec<Vec<f64>>> {
     Ok(out)
 }
 
-/// A planning scene (MoveIt PlanningScene YAML) around copa's Franka Panda, for collision checks
-/// and motion planning.
+/// A planning scene (MoveIt PlanningScene YAML) around a robot, for collision checks and motion
+/// planning.
 ///
 /// The robot is the shipped Panda (chain ``panda_link0`` -> ``panda_hand``, fingers open at
-/// 0.04 m) modelled by fitted spheres that contain Franka's collision meshes, so ``is_valid``
-/// is conservative: it never calls a configuration free where the meshes collide.
+/// 0.04 m) unless a :class:`PlanningRobot` is given, modelled by fitted spheres that contain its
+/// collision geometry (Franka's meshes for the Panda), so ``is_valid`` is conservative: it never
+/// calls a configuration free where that geometry collides.
 #[pyclass(name = "PlanningScene", module = "copa._native", frozen)]
 pub(crate) struct PyPlanningScene {
     checker: Checker,
