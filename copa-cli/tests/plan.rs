@@ -353,86 +353,18 @@ world:
     );
 }
 
-/// A three-joint arm of cylinders on a box base, its tool 0.2 m past the last joint.
-const ARM3_URDF: &str = r#"<?xml version="1.0"?>
-<robot name="arm3">
-  <link name="base">
-    <collision><origin xyz="0 0 0.05"/><geometry><box size="0.2 0.2 0.1"/></geometry></collision>
-  </link>
-  <link name="l1">
-    <collision><origin xyz="0 0 0.15"/><geometry><cylinder radius="0.04" length="0.3"/></geometry></collision>
-  </link>
-  <link name="l2">
-    <collision><origin xyz="0 0 0.15"/><geometry><cylinder radius="0.035" length="0.3"/></geometry></collision>
-  </link>
-  <link name="l3">
-    <collision><origin xyz="0 0 0.1"/><geometry><cylinder radius="0.03" length="0.2"/></geometry></collision>
-  </link>
-  <link name="tool"/>
-  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" velocity="2" effort="10"/></joint>
-  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.3"/><axis xyz="0 1 0"/><limit lower="-2" upper="2" velocity="2" effort="10"/></joint>
-  <joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0 0 0.3"/><axis xyz="0 1 0"/><limit lower="-2.5" upper="2.5" velocity="2" effort="10"/></joint>
-  <joint name="jt" type="fixed"><parent link="l3"/><child link="tool"/><origin xyz="0 0 0.2"/></joint>
-</robot>
-"#;
-
-/// A post that the arm's last link sweeps through when only its first joint turns.
-const POST_SCENE: &str = r#"
-world:
-  collision_objects:
-    - id: post
-      primitives: [{type: box, dimensions: [0.08, 0.08, 1.0]}]
-      primitive_poses: [{position: [0.45, 0, 0.5], orientation: [0, 0, 0, 1]}]
-"#;
-
-const ARM3_REQUEST: &str = r#"
-start_state:
-  joint_state:
-    name: [j1, j2, j3]
-    position: [-1.2, 0.9, 0.6]
-goal_constraints:
-  - joint_constraints:
-      - {joint_name: j1, position: 1.2}
-      - {joint_name: j2, position: 0.9}
-      - {joint_name: j3, position: 0.6}
-"#;
-
-/// Collision spheres for [`ARM3_URDF`] in the format `copa robot fit-collision` writes (written
-/// here: the fit takes longer than a test should): the base in one sphere, each cylinder of
-/// radius `r` from `z = 0` to `len` in spheres `r` apart of radius `1.12 r`, which cover it.
-fn arm3_spheres() -> String {
-    let link = |name: &str, spheres: Vec<[f64; 4]>, bound: [f64; 4]| {
-        serde_json::json!({
-            "link": name, "bound": bound, "coarse": spheres, "coarse_excess": 0.02,
-            "spheres": spheres, "worst_excess": 0.02, "mesh_vertices": 0,
-        })
-    };
-    let cylinder = |name: &str, r: f64, len: f64| {
-        let n = (len / r).ceil() as usize;
-        let balls = (0..=n)
-            .map(|k| [0.0, 0.0, len * k as f64 / n as f64, 1.12 * r])
-            .collect();
-        link(name, balls, [0.0, 0.0, len / 2.0, len / 2.0 + 1.12 * r])
-    };
-    let base = [0.0, 0.0, 0.05, 0.15];
-    serde_json::json!({
-        "format": "copa-collision-spheres/1", "robot": "arm3", "tolerance": 0.02,
-        "links": [
-            link("base", vec![base], base),
-            cylinder("l1", 0.04, 0.3),
-            cylinder("l2", 0.035, 0.3),
-            cylinder("l3", 0.03, 0.2),
-        ],
-    })
-    .to_string()
+/// The example arm's files in `fixtures/robots/arm3`.
+fn arm3(file: &str) -> String {
+    format!(
+        "{}/../fixtures/robots/arm3/{file}",
+        env!("CARGO_MANIFEST_DIR")
+    )
 }
 
 #[test]
 fn plans_for_a_urdf_arm_with_its_collision_spheres() {
-    let urdf = write("arm3.urdf", ARM3_URDF);
-    let spheres = write("arm3_spheres.json", &arm3_spheres());
-    let scene = write("post_scene.yaml", POST_SCENE);
-    let req = write("arm3_request.yaml", ARM3_REQUEST);
+    let (urdf, spheres) = (arm3("arm3.urdf"), arm3("collision_spheres.json"));
+    let (scene, req) = (arm3("post_scene.yaml"), arm3("request.yaml"));
     let arm = [
         "--urdf",
         &urdf,
@@ -478,8 +410,9 @@ fn plans_for_a_urdf_arm_with_its_collision_spheres() {
     assert!(!text(&plan(&scene, &req, &arm).stderr).contains("velocity"));
     // A joint without a velocity limit (URDF velocity 0) is timed by its acceleration alone, and
     // the command says so.
-    let free = ARM3_URDF.replacen(r#"upper="3" velocity="2""#, r#"upper="3" velocity="0""#, 1);
-    assert_ne!(free, ARM3_URDF);
+    let given = std::fs::read_to_string(&urdf).expect("the example arm");
+    let free = given.replacen(r#"upper="3" velocity="2""#, r#"upper="3" velocity="0""#, 1);
+    assert_ne!(free, given);
     let free = write("arm3_free_j1.urdf", &free);
     let out = plan(
         &scene,

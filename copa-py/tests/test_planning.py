@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -175,53 +177,17 @@ def test_errors():
         scene.plan(LEFT, RIGHT, time_limit=0.0)
 
 
-# A three-joint arm of cylinders on a box base, its tool 0.2 m past the last joint, and spheres
-# that cover it (the format ``copa robot fit-collision`` writes).
-ARM3_URDF = """<?xml version="1.0"?>
-<robot name="arm3">
-  <link name="base">
-    <collision><origin xyz="0 0 0.05"/><geometry><box size="0.2 0.2 0.1"/></geometry></collision>
-  </link>
-  <link name="l1"><collision><origin xyz="0 0 0.15"/><geometry><cylinder radius="0.04" length="0.3"/></geometry></collision></link>
-  <link name="l2"><collision><origin xyz="0 0 0.15"/><geometry><cylinder radius="0.035" length="0.3"/></geometry></collision></link>
-  <link name="l3"><collision><origin xyz="0 0 0.1"/><geometry><cylinder radius="0.03" length="0.2"/></geometry></collision></link>
-  <link name="tool"/>
-  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" velocity="2" effort="10"/></joint>
-  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.3"/><axis xyz="0 1 0"/><limit lower="-2" upper="2" velocity="2" effort="10"/></joint>
-  <joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0 0 0.3"/><axis xyz="0 1 0"/><limit lower="-2.5" upper="2.5" velocity="2" effort="10"/></joint>
-  <joint name="jt" type="fixed"><parent link="l3"/><child link="tool"/><origin xyz="0 0 0.2"/></joint>
-</robot>
-"""
-
-
-def arm3_spheres() -> dict:
-    def link(name, spheres, bound):
-        return {"link": name, "bound": bound, "coarse": spheres, "coarse_excess": 0.02,
-                "spheres": spheres, "worst_excess": 0.02, "mesh_vertices": 0}
-
-    def cylinder(name, r, length):
-        n = int(np.ceil(length / r))
-        balls = [[0.0, 0.0, length * k / n, 1.12 * r] for k in range(n + 1)]
-        return link(name, balls, [0.0, 0.0, length / 2, length / 2 + 1.12 * r])
-
-    base = [0.0, 0.0, 0.05, 0.15]
-    return {"format": "copa-collision-spheres/1", "robot": "arm3", "tolerance": 0.02,
-            "links": [link("base", [base], base), cylinder("l1", 0.04, 0.3),
-                      cylinder("l2", 0.035, 0.3), cylinder("l3", 0.03, 0.2)]}
+# The example arm of fixtures/robots/arm3 (its spheres are what ``copa robot fit-collision``
+# fitted to it).
+ARM3 = Path(__file__).resolve().parents[2] / "fixtures" / "robots" / "arm3"
 
 
 def test_a_urdf_arm_plans_around_a_post(tmp_path):
-    import json
-
-    (tmp_path / "arm3.urdf").write_text(ARM3_URDF)
-    (tmp_path / "spheres.json").write_text(json.dumps(arm3_spheres()))
-    robot = copa.PlanningRobot.from_urdf(
-        tmp_path / "arm3.urdf", spheres=tmp_path / "spheres.json", tip="tool"
-    )
+    urdf, spheres = ARM3 / "arm3.urdf", ARM3 / "collision_spheres.json"
+    robot = copa.PlanningRobot.from_urdf(urdf, spheres=spheres, tip="tool")
     assert robot.dof == 3 and robot.joint_names == ["j1", "j2", "j3"]
     assert robot.acceleration_limits == [10.0, 10.0, 10.0]
-    post = block("post", (0.45, 0.0, 0.5), (0.08, 0.08, 1.0))
-    scene = copa.PlanningScene.from_yaml("world:\n  collision_objects:\n" + post, robot=robot)
+    scene = copa.PlanningScene.from_file(ARM3 / "post_scene.yaml", robot=robot)
     assert scene.joint_names == ["j1", "j2", "j3"]
     start, goal = [-1.2, 0.9, 0.6], [1.2, 0.9, 0.6]
     # Turning the first joint alone sweeps the last link through the post.
@@ -230,23 +196,17 @@ def test_a_urdf_arm_plans_around_a_post(tmp_path):
     assert out["solved"], out["message"]
     assert out["path"].shape[1] == 3 and len(out["path"]) >= 3
     np.testing.assert_allclose(out["trajectory"]["positions"][-1], goal, atol=1e-9)
-    slow = copa.PlanningRobot.from_urdf(
-        tmp_path / "arm3.urdf", spheres=tmp_path / "spheres.json", tip="tool",
-        acceleration_limits=[0.5],
-    )
+    slow = copa.PlanningRobot.from_urdf(urdf, spheres=spheres, tip="tool", acceleration_limits=[0.5])
     assert slow.acceleration_limits == [0.5] * 3
-    slow_out = copa.PlanningScene.from_yaml(
-        "world:\n  collision_objects:\n" + post, robot=slow
-    ).plan(start, goal, seed=1)
+    slow_out = copa.PlanningScene.from_file(ARM3 / "post_scene.yaml", robot=slow).plan(
+        start, goal, seed=1
+    )
     assert slow_out["trajectory"]["times"][-1] > out["trajectory"]["times"][-1] + 0.5
     # The Panda's fingers are not this arm's.
     with pytest.raises(copa.PlanningError, match="no finger joint"):
         copa.PlanningScene.from_yaml("world: {}", robot=robot, finger_opening=0.03)
     with pytest.raises(copa.PlanningError, match="no_such.json"):
-        copa.PlanningRobot.from_urdf(tmp_path / "arm3.urdf", spheres=tmp_path / "no_such.json", tip="tool")
+        copa.PlanningRobot.from_urdf(urdf, spheres=tmp_path / "no_such.json", tip="tool")
     with pytest.raises(copa.PlanningError, match="acceleration_limits"):
-        copa.PlanningRobot.from_urdf(
-            tmp_path / "arm3.urdf", spheres=tmp_path / "spheres.json", tip="tool",
-            acceleration_limits=[1.0, 2.0],
-        )
+        copa.PlanningRobot.from_urdf(urdf, spheres=spheres, tip="tool", acceleration_limits=[1.0, 2.0])
     assert copa.PlanningRobot.panda().dof == 7
