@@ -46,16 +46,72 @@ impl PlanMcap {
 
     /// Draws what the planner saw and did (see the module docs) and closes the file.
     pub(crate) fn write(
-        self,
+        mut self,
         scene: &Scene,
         robot: &RobotCollision,
         start: &[f64],
         goals: &[Vec<f64>],
         plan: &Plan,
     ) -> Result<()> {
-        let mut w = self.0;
-        draw(&mut w, scene, robot, start, goals, plan)?;
-        w.finish()?;
+        let w = &mut self.0;
+        let scene_topic = |w: &mut FoxgloveWriter, topic: &str, entities| {
+            w.write_message(topic, "foxglove.SceneUpdate", 0, &update(entities))
+        };
+        let mut world = Vec::new();
+        for o in &scene.objects {
+            let mut e = SceneEntity::new(0, FRAME, &o.id);
+            for (pose, shape) in &o.shapes {
+                draw_shape(&mut e, pose, shape, WORLD);
+            }
+            world.push(e);
+        }
+        scene_topic(w, "/plan/world", world)?;
+
+        let (start_red, goal_red) = contact_names(&plan.report.status);
+        let held = &scene.attached;
+        let mut e = SceneEntity::new(0, FRAME, "start");
+        draw_arm(&mut e, robot, start, Spheres::Fine, START, &start_red, held)?;
+        scene_topic(w, "/plan/start", vec![e])?;
+        let mut entities = Vec::new();
+        for (g, q) in goals.iter().enumerate() {
+            let mut e = SceneEntity::new(0, FRAME, &format!("goal_{g}"));
+            let red = match &goal_red {
+                Some((k, names)) if *k == g => names.clone(),
+                _ => BTreeSet::new(),
+            };
+            draw_arm(&mut e, robot, q, Spheres::Fine, GOAL, &red, held)?;
+            entities.push(e);
+        }
+        scene_topic(w, "/plan/goals", entities)?;
+
+        if let Some(t) = &plan.trajectory {
+            let motion = Motion {
+                joint_names: &t.joint_names,
+                times: &t.times,
+                positions: &t.positions,
+                velocities: &t.velocities,
+            };
+            write_motion(w, FRAME, 0, robot, held, motion)?;
+            let tip = robot.chain().tip();
+            let hand = t
+                .positions
+                .iter()
+                .map(|q| Ok(robot.frame_pose(tip, q)?.translation.vector.into()))
+                .collect::<Result<Vec<_>>>()?;
+            let mut e = SceneEntity::new(0, FRAME, "hand_path");
+            e.lines.push(LinePrimitive {
+                kind: 0,
+                pose: Pose::default(),
+                thickness: 3.0,
+                scale_invariant: true,
+                points: hand,
+                color: PATH,
+                colors: Vec::new(),
+                indices: Vec::new(),
+            });
+            scene_topic(w, "/plan/hand_path", vec![e])?;
+        }
+        self.0.finish()?;
         Ok(())
     }
 }
@@ -65,74 +121,6 @@ fn update(entities: Vec<SceneEntity>) -> SceneUpdate {
         deletions: Vec::new(),
         entities,
     }
-}
-
-fn draw(
-    w: &mut FoxgloveWriter,
-    scene: &Scene,
-    robot: &RobotCollision,
-    start: &[f64],
-    goals: &[Vec<f64>],
-    plan: &Plan,
-) -> Result<()> {
-    let scene_topic = |w: &mut FoxgloveWriter, topic: &str, entities| {
-        w.write_message(topic, "foxglove.SceneUpdate", 0, &update(entities))
-    };
-    let mut world = Vec::new();
-    for o in &scene.objects {
-        let mut e = SceneEntity::new(0, FRAME, &o.id);
-        for (pose, shape) in &o.shapes {
-            draw_shape(&mut e, pose, shape, WORLD);
-        }
-        world.push(e);
-    }
-    scene_topic(w, "/plan/world", world)?;
-
-    let (start_red, goal_red) = contact_names(&plan.report.status);
-    let held = &scene.attached;
-    let mut e = SceneEntity::new(0, FRAME, "start");
-    draw_arm(&mut e, robot, start, Spheres::Fine, START, &start_red, held)?;
-    scene_topic(w, "/plan/start", vec![e])?;
-    let mut entities = Vec::new();
-    for (g, q) in goals.iter().enumerate() {
-        let mut e = SceneEntity::new(0, FRAME, &format!("goal_{g}"));
-        let red = match &goal_red {
-            Some((k, names)) if *k == g => names.clone(),
-            _ => BTreeSet::new(),
-        };
-        draw_arm(&mut e, robot, q, Spheres::Fine, GOAL, &red, held)?;
-        entities.push(e);
-    }
-    scene_topic(w, "/plan/goals", entities)?;
-
-    if let Some(t) = &plan.trajectory {
-        let motion = Motion {
-            joint_names: &t.joint_names,
-            times: &t.times,
-            positions: &t.positions,
-            velocities: &t.velocities,
-        };
-        write_motion(w, FRAME, 0, robot, held, motion)?;
-        let tip = robot.chain().tip();
-        let hand = t
-            .positions
-            .iter()
-            .map(|q| Ok(robot.frame_pose(tip, q)?.translation.vector.into()))
-            .collect::<Result<Vec<_>>>()?;
-        let mut e = SceneEntity::new(0, FRAME, "hand_path");
-        e.lines.push(LinePrimitive {
-            kind: 0,
-            pose: Pose::default(),
-            thickness: 3.0,
-            scale_invariant: true,
-            points: hand,
-            color: PATH,
-            colors: Vec::new(),
-            indices: Vec::new(),
-        });
-        scene_topic(w, "/plan/hand_path", vec![e])?;
-    }
-    Ok(())
 }
 
 /// The names (links and objects) in contact at the start, and at the goal the status names.
