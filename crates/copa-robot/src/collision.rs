@@ -121,8 +121,8 @@ impl CollisionSpheres {
     /// Parses the JSON form; `source_name` names it in errors.
     ///
     /// # Errors
-    /// [`RobotError::Spheres`] for malformed JSON, a wrong format tag, or a non-finite or negative
-    /// number.
+    /// [`RobotError::Spheres`] for malformed JSON, a wrong format tag, a non-finite or negative
+    /// number, or a link with two entries.
     pub fn from_json_str(text: &str, source_name: &str) -> Result<Self> {
         let bad = |message: String| RobotError::Spheres {
             source_name: source_name.to_owned(),
@@ -135,7 +135,11 @@ impl CollisionSpheres {
                 s.format
             )));
         }
+        let mut seen = std::collections::BTreeSet::new();
         for l in &s.links {
+            if !seen.insert(l.link.as_str()) {
+                return Err(bad(format!("link {} has two entries", l.link)));
+            }
             for (k, sp) in std::iter::once(&l.bound)
                 .chain(&l.coarse)
                 .chain(&l.spheres)

@@ -614,6 +614,23 @@ fn malformed_descriptions_are_reported_with_what_and_where() {
     ));
     let e = CollisionSpheres::from_json_str("{\"format\": 3}", "s.json").expect_err("bad spheres");
     assert!(e.to_string().starts_with("s.json:"), "{e}");
+    // A link given twice (which of its entries would hold?) is refused, naming it.
+    let link = |name: &str| {
+        format!(
+            r#"{{"link": "{name}", "bound": [0, 0, 0, 0.1], "coarse": [[0, 0, 0, 0.1]], "coarse_excess": 0,
+                "spheres": [[0, 0, 0, 0.1]], "worst_excess": 0, "mesh_vertices": 0}}"#
+        )
+    };
+    let file = |links: &[String]| {
+        format!(
+            r#"{{"format": "copa-collision-spheres/1", "robot": "r", "tolerance": 0.01, "links": [{}]}}"#,
+            links.join(", ")
+        )
+    };
+    CollisionSpheres::from_json_str(&file(&[link("a"), link("b")]), "s.json").expect("two links");
+    let e = CollisionSpheres::from_json_str(&file(&[link("a"), link("b"), link("a")]), "s.json")
+        .expect_err("a link twice");
+    assert!(e.to_string().contains("link a has two entries"), "{e}");
     let e = Srdf::from_str(
         "<robot>\n<disable_collisions link1=\"a\"/>\n</robot>",
         "x.srdf",
