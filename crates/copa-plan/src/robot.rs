@@ -557,21 +557,18 @@ impl RobotCollision {
                     end: fine.len() as u32,
                 });
             }
-            // The bound must contain the fine and coarse spheres as placed here.
-            let all: Vec<Sphere> = ls
-                .spheres
-                .iter()
-                .chain(&ls.coarse)
-                .copied()
-                .chain(std::iter::once(ls.bound))
-                .collect();
-            let bound = Sphere::enclosing(&all).map_or(s4(&ls.bound, p), |b| {
-                if ls.bound.radius <= b.radius {
-                    s4(&ls.bound, p)
-                } else {
-                    s4(&b, p)
-                }
-            });
+            // The bound must contain the fine and coarse spheres as placed here: the file's
+            // when it does and is the smaller, else one around them all (a file's bound that
+            // leaves a sphere out would let the tests below it miss that sphere's contacts).
+            let all: Vec<Sphere> = ls.spheres.iter().chain(&ls.coarse).copied().collect();
+            let holds = |b: &Sphere| {
+                all.iter()
+                    .all(|s| (s.center - b.center).norm() + s.radius <= b.radius + 1e-9)
+            };
+            let bound = match Sphere::enclosing(&all) {
+                Some(b) if !(holds(&ls.bound) && ls.bound.radius <= b.radius) => s4(&b, p),
+                _ => s4(&ls.bound, p),
+            };
             let link_pose = self
                 .robot
                 .link_index(&ls.link)
