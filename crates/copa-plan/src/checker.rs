@@ -379,6 +379,12 @@ fn axis_in_world(p: &Pose32, j: &JointAxis) -> ([f32; 3], [f32; 3]) {
 /// not proven free by then is refused.
 const MIN_PAD: f32 = 2e-5;
 
+/// Most intervals one motion test looks at: a motion whose proof would take more is refused,
+/// which bounds the work (and the memory) of a test whatever the spheres (a sphere hundreds of
+/// kilometres out, say, grows so fast that its proof would halve intervals past any count). On
+/// the MotionBenchMaker Panda problems no motion comes near it.
+const MAX_INTERVALS: usize = 1 << 16;
+
 /// The halving test of a motion starts from intervals in which no part grows by more than this
 /// (metres): tests with larger growth seldom prove a part free near the shapes of a scene, so
 /// starting from the whole motion spent configurations on them (on the MotionBenchMaker Panda
@@ -1994,7 +2000,7 @@ impl Checker {
                     }
                     Ok(left) if left.links == 0 && left.pairs == 0 => {}
                     Ok(left) => {
-                        if pads.max * w <= MIN_PAD {
+                        if pads.max * w <= MIN_PAD || halves.len() >= MAX_INTERVALS {
                             return false;
                         }
                         let child = if left.links == 0 {
@@ -2056,8 +2062,10 @@ impl Checker {
                 ranges.push_back((m, hi, kept));
             }
         }
+        let mut tested = n;
         while let Some((t0, t1, on)) = pending.pop() {
-            if pads.max * (t1 - t0) as f32 <= MIN_PAD {
+            tested += 2;
+            if pads.max * (t1 - t0) as f32 <= MIN_PAD || tested > MAX_INTERVALS {
                 return false;
             }
             let tm = 0.5 * (t0 + t1);
@@ -3046,5 +3054,90 @@ mod tests {
         assert!(won * 2 > tested, "{won} of {tested}");
         assert!(best_gain > 2.0, "{best_gain}");
         assert!(tightest > 0.5, "{tightest}");
+    }
+}
+
+#[cfg(test)]
+mod odd_spheres {
+    use super::*;
+    use nalgebra::{Isometry3, Vector3};
+
+    /// The shipped Panda with its spheres file edited by `edit`.
+    fn panda_with(edit: impl FnOnce(&mut copa_robot::CollisionSpheres)) -> RobotCollision {
+        let panda = RobotCollision::panda().expect("panda");
+        let mut spheres = panda.spheres().clone();
+        edit(&mut spheres);
+        RobotCollision::new(
+            panda.robot().clone(),
+            panda.chain().clone(),
+            spheres,
+            panda.srdf().cloned(),
+        )
+        .expect("robot")
+    }
+
+    fn link<'a>(s: &'a mut copa_robot::CollisionSpheres, name: &str) -> &'a mut LinkSpheres {
+        s.links
+            .iter_mut()
+            .find(|l| l.link == name)
+            .expect("the link")
+    }
+
+    use copa_robot::LinkSpheres;
+
+    const READY: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+
+    /// A small box inside the hand's housing at [`READY`], clear of the fingers (their joints
+    /// are 5.84 cm out along the hand's z).
+    fn box_in_the_hand(robot: &RobotCollision) -> World {
+        let hand = robot.frame_pose("panda_hand", &READY).expect("hand");
+        let mut w = World::new();
+        let at = hand * Isometry3::translation(0.0, 0.0, 0.03);
+        w.add_box("box", &at, Vector3::new(0.02, 0.02, 0.01))
+            .expect("box");
+        w
+    }
+
+    #[test]
+    fn a_link_bound_that_leaves_out_some_of_its_spheres_is_not_trusted() {
+        // The file's bound of the hand shrunk to a point far from its spheres.
+        let robot = panda_with(|s| {
+            let hand = link(s, "panda_hand");
+            hand.bound.center.x += 1.0;
+            hand.bound.radius = 0.001;
+        });
+        let c = Checker::new(box_in_the_hand(&robot), robot);
+        let v = c.check(&READY);
+        let Validity::Collision { contacts } = &v else {
+            panic!("the hand is in the box: {v}");
+        };
+        assert!(contacts.iter().all(|k| k.first == "panda_hand"), "{v}");
+        assert!(!c.is_valid(&READY), "the hand is in the box");
+        let mut b = READY.to_vec();
+        b[0] += 0.5;
+        assert!(!c.motion_valid(&READY, &b));
+    }
+
+    #[test]
+    fn a_motion_whose_proof_needs_too_many_intervals_is_refused() {
+        // One fine sphere of link 5 hundreds of kilometres out: it grows so fast over any
+        // interval that its proof would halve intervals without end.
+        let robot = panda_with(|s| {
+            link(s, "panda_link5").spheres[0].center.x = 840_509.8;
+        });
+        let mut w = World::new();
+        w.add_box(
+            "table",
+            &Isometry3::translation(0.5, 0.0, -0.05),
+            Vector3::new(0.4, 0.6, 0.05),
+        )
+        .expect("table");
+        let c = Checker::new(w, robot);
+        let a = READY.to_vec();
+        let mut b = a.clone();
+        b[0] += 1.0;
+        assert!(c.is_valid(&a) && c.is_valid(&b));
+        // Refused: the proof gives up at its budget (without it, this test runs out of memory).
+        assert!(!c.motion_valid(&a, &b));
     }
 }
