@@ -590,7 +590,11 @@ impl World {
                 while mask != 0 {
                     let i = b * FLAT_LANES + mask.trailing_zeros() as usize;
                     mask &= mask - 1;
-                    let o = &self.sorted[i];
+                    // The last block's unused lanes (a far box) touch only a sphere that
+                    // reaches everywhere; the lanes go up, so none after is a shape either.
+                    let Some(o) = self.sorted.get(i) else {
+                        break;
+                    };
                     if !skip(o.object) && self.prim_hit(&o.prim, c, r, r2) && hit(i).is_break() {
                         return true;
                     }
@@ -1588,6 +1592,26 @@ mod tests {
             "{exact_hits} exact contacts, {hits} batched"
         );
         assert!(masks_set > 300, "{masks_set} shapes touched by a lane");
+    }
+
+    #[test]
+    fn a_sphere_that_reaches_everywhere_touches_every_shape_and_nothing_else() {
+        // One shape: the flat scan's block has unused lanes, which such a sphere reaches too.
+        let mut w = World::new();
+        w.add_box("box", &Isometry3::identity(), Vector3::new(0.1, 0.1, 0.1))
+            .expect("box");
+        assert!(!w.flat.is_empty());
+        for r in [1e20, 1e30, 3e38] {
+            assert_eq!(
+                w.sphere_collides(&Point3::new(5.0, 0.0, 0.0), r),
+                Some("box")
+            );
+            // Every shape it touches: the one box, not the lanes past it.
+            let mut out = [u32::MAX; 4];
+            assert_eq!(w.collect([5.0, 0.0, 0.0], r as f32, |_| false, &mut out), 1);
+            assert_eq!(out[0], 0);
+        }
+        assert_eq!(w.sphere_collides(&Point3::new(5.0, 0.0, 0.0), 1.0), None);
     }
 
     #[test]
