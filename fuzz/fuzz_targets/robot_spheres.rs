@@ -1,7 +1,7 @@
 //! Any bytes as the collision spheres of a robot (`copa plan --spheres`, Python's
 //! `PlanningRobot.from_urdf`): the spheres file is parsed and, when it parses, put on the shipped
-//! Panda's URDF and chain, and the checker built on it tests a configuration and a motion: an
-//! error or an answer, never a panic.
+//! Panda's URDF and chain, and checkers built on it in a small and a large world test a
+//! configuration and a motion: an error or an answer, never a panic.
 #![no_main]
 
 use std::sync::OnceLock;
@@ -32,13 +32,25 @@ fuzz_target!(|data: &[u8]| {
     let Ok(model) = RobotCollision::new(robot.clone(), chain.clone(), spheres, None) else {
         return;
     };
-    let mut world = World::new();
-    let _ = world.add_sphere("ball", nalgebra::Point3::new(0.4, 0.0, 0.4), 0.1);
-    let checker = Checker::new(world, model);
-    let q = chain.mid_limits();
-    let _ = checker.is_valid(&q);
-    let _ = checker.check(&q);
-    let mut b = q.clone();
-    b[0] += 1.0;
-    let _ = checker.motion_valid(&q, &b);
+    // A world of one ball (scanned flat) and one of a hundred (scanned by the hierarchy).
+    let mut one = World::new();
+    let _ = one.add_sphere("ball", nalgebra::Point3::new(0.4, 0.0, 0.4), 0.1);
+    let mut many = World::new();
+    for k in 0..100 {
+        let at = nalgebra::Point3::new(
+            0.2 + 0.05 * f64::from(k % 10),
+            0.0,
+            0.05 * f64::from(k / 10),
+        );
+        let _ = many.add_sphere(&format!("ball{k}"), at, 0.02);
+    }
+    for world in [one, many] {
+        let checker = Checker::new(world, model.clone());
+        let q = chain.mid_limits();
+        let _ = checker.is_valid(&q);
+        let _ = checker.check(&q);
+        let mut b = q.clone();
+        b[0] += 1.0;
+        let _ = checker.motion_valid(&q, &b);
+    }
 });
