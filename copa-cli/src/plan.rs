@@ -86,14 +86,8 @@ pub struct PlanArgs {
 fn load_robot(a: &PlanArgs) -> Result<RobotCollision> {
     let robot = match (&a.urdf, &a.spheres, &a.tip) {
         (Some(urdf), Some(spheres), Some(tip)) => {
-            let base = match &a.base {
-                Some(b) => b.clone(),
-                None => {
-                    let r = copa_robot::Robot::from_urdf_file(urdf).map_err(bad)?;
-                    r.links()[r.root()].name.clone()
-                }
-            };
-            RobotCollision::from_files(urdf, a.srdf.as_deref(), spheres, &base, tip).map_err(bad)?
+            RobotCollision::from_files(urdf, a.srdf.as_deref(), spheres, a.base.as_deref(), tip)
+                .map_err(bad)?
         }
         // clap requires --spheres and --tip with --urdf.
         _ => RobotCollision::panda().context("loading the shipped Panda")?,
@@ -101,19 +95,8 @@ fn load_robot(a: &PlanArgs) -> Result<RobotCollision> {
     if a.acceleration_limits.is_empty() {
         return Ok(robot);
     }
-    let dof = robot.dof();
-    let limits = match a.acceleration_limits[..] {
-        [one] => vec![one; dof],
-        ref many if many.len() == dof => many.to_vec(),
-        ref many => {
-            return Err(bad(anyhow::anyhow!(
-                "--acceleration-limits: {} values for a chain of {dof} joints (give one, or {dof})",
-                many.len()
-            )));
-        }
-    };
     robot
-        .with_acceleration_limits(limits)
+        .with_acceleration_limits(a.acceleration_limits.clone())
         .map_err(|e| bad(anyhow::anyhow!("--acceleration-limits: {e}")))
 }
 

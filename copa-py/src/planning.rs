@@ -204,31 +204,15 @@ impl PyPlanningRobot {
         srdf: Option<PathBuf>,
         acceleration_limits: Option<Vec<f64>>,
     ) -> PyResult<Self> {
-        let robot = py.detach(|| -> Result<RobotCollision, String> {
-            let base = match base {
-                Some(b) => b,
-                None => {
-                    let r = copa_robot::Robot::from_urdf_file(&urdf).map_err(|e| e.to_string())?;
-                    r.links()[r.root()].name.clone()
-                }
-            };
-            RobotCollision::from_files(&urdf, srdf.as_deref(), &spheres, &base, tip)
-                .map_err(|e| e.to_string())
-        });
-        let robot = robot.map_err(planning_error)?;
-        let Some(limits) = acceleration_limits else {
-            return Ok(Self { robot });
+        let robot = py
+            .detach(|| {
+                RobotCollision::from_files(&urdf, srdf.as_deref(), &spheres, base.as_deref(), tip)
+            })
+            .map_err(|e| planning_error(e.to_string()))?;
+        let robot = match acceleration_limits {
+            Some(limits) => robot.with_acceleration_limits(limits).map_err(plan_err)?,
+            None => robot,
         };
-        let dof = robot.dof();
-        let limits = match limits[..] {
-            [one] => vec![one; dof],
-            _ => limits,
-        };
-        let robot = robot.with_acceleration_limits(limits).map_err(|e| {
-            planning_error(format!(
-                "acceleration_limits: {e} (one value for every joint, or {dof})"
-            ))
-        })?;
         Ok(Self { robot })
     }
 

@@ -245,7 +245,8 @@ impl RobotCollision {
         Ok(me)
     }
 
-    /// Reads a robot from URDF, SRDF and sphere files, planning the chain `base` to `tip`.
+    /// Reads a robot from URDF, SRDF and sphere files, planning the chain `base` (the URDF's
+    /// root when `None`) to `tip`.
     ///
     /// # Errors
     /// As the readers of copa-robot and [`RobotCollision::new`].
@@ -253,13 +254,14 @@ impl RobotCollision {
         urdf: &std::path::Path,
         srdf: Option<&std::path::Path>,
         spheres: &std::path::Path,
-        base: &str,
+        base: Option<&str>,
         tip: &str,
     ) -> Result<Self> {
         let robot = Robot::from_urdf_file(urdf)?;
         let srdf = srdf.map(Srdf::from_file).transpose()?;
         let spheres = CollisionSpheres::from_file(spheres)?;
-        let chain = Chain::new(&robot, base, tip)?;
+        let root = robot.links()[robot.root()].name.clone();
+        let chain = Chain::new(&robot, base.unwrap_or(&root), tip)?;
         Self::new(robot, chain, spheres, srdf)
     }
 
@@ -307,15 +309,22 @@ impl RobotCollision {
         Ok(self)
     }
 
-    /// Replaces the acceleration limits (one positive value per chain joint).
+    /// Replaces the acceleration limits: one positive value per chain joint, or one for all.
     ///
     /// # Errors
-    /// [`PlanError::BadSetting`] for a wrong length or a value that is not positive.
+    /// [`PlanError::BadSetting`] for another count or a value that is not positive.
     pub fn with_acceleration_limits(mut self, limits: Vec<f64>) -> Result<Self> {
-        if limits.len() != self.chain.dof() || !limits.iter().all(|a| a.is_finite() && *a > 0.0) {
+        let dof = self.chain.dof();
+        let limits = match limits[..] {
+            [one] => vec![one; dof],
+            _ => limits,
+        };
+        if limits.len() != dof || !limits.iter().all(|a| a.is_finite() && *a > 0.0) {
             return Err(PlanError::BadSetting {
                 name: "acceleration_limits",
-                message: format!("need {} positive values, got {limits:?}", self.chain.dof()),
+                message: format!(
+                    "give one positive value for every joint, or one for each of the {dof} joints; got {limits:?}"
+                ),
             });
         }
         self.acceleration = limits;
