@@ -70,7 +70,6 @@ fn output(e: impl std::fmt::Display) -> PipelineError {
 /// # Errors
 /// [`PipelineError::Component`] (stage output) for a configuration of the wrong length or a held
 /// object on a link the robot does not carry.
-#[allow(clippy::too_many_arguments)]
 pub fn draw_arm(
     e: &mut SceneEntity,
     robot: &RobotCollision,
