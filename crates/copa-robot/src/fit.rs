@@ -19,15 +19,22 @@
 //! boundary of the union and outside the mesh to the mesh surface (honest to about half the
 //! spacing); [`excess_bound`] is a guaranteed bound from each sphere's radius and the depth of its
 //! centre. [`surface_points_outside`] checks coverage on seeded random surface points.
+//!
+//! The fit runs on [`FitSettings::threads`] threads (one per core by default) and writes the same
+//! spheres whatever their number. Inside tests skip points outside the mesh's bounding box,
+//! distances look only at nearby triangles (a bounding-volume hierarchy), and the excess is
+//! measured only at samples farther from the surface than the worst found so far; each gives
+//! the answers of the plain computation.
 
 use std::collections::BinaryHeap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 
 use nalgebra::{Point3, Vector3};
 
 use crate::collision::{CollisionSpheres, LinkSpheres, SPHERES_FORMAT, Sphere};
 use crate::error::{Result, RobotError};
-use crate::mesh::TriMesh;
+use crate::mesh::{TriMesh, TriangleTree};
 use crate::model::{Robot, Shape};
 use crate::sample;
 
@@ -47,6 +54,8 @@ pub struct FitSettings {
     pub excess_spacing: f64,
     /// Sides of the prism that stands in for a URDF cylinder.
     pub cylinder_sides: u32,
+    /// Threads to fit with; 0 for one per core. The spheres are the same whatever the count.
+    pub threads: usize,
 }
 
 impl Default for FitSettings {
@@ -59,6 +68,7 @@ impl Default for FitSettings {
             excess_samples: 400,
             excess_spacing: 5e-4,
             cylinder_sides: 24,
+            threads: 0,
         }
     }
 }
@@ -95,6 +105,81 @@ pub struct MeshFit {
     pub worst_excess: f64,
     /// A guaranteed bound on the excess (metres), see [`excess_bound`].
     pub excess_bound: f64,
+}
+
+/// The number of threads `threads` asks for (0: one per core).
+fn thread_count(threads: usize) -> usize {
+    if threads > 0 {
+        threads
+    } else {
+        std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+    }
+}
+
+/// `items.iter().map(f).collect()` on up to `threads` threads, which take blocks of items as
+/// they finish the last (the work per item varies); the results are in the items' order.
+fn par_map<T: Sync, R: Send>(items: &[T], threads: usize, f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    const BLOCK: usize = 16;
+    let threads = thread_count(threads).min(items.len().div_ceil(BLOCK));
+    if threads <= 1 {
+        return items.iter().map(f).collect();
+    }
+    let next = AtomicUsize::new(0);
+    let mut blocks: Vec<(usize, Vec<R>)> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut done = Vec::new();
+                    loop {
+                        let b = next.fetch_add(BLOCK, Ordering::Relaxed);
+                        if b >= items.len() {
+                            return done;
+                        }
+                        let e = (b + BLOCK).min(items.len());
+                        done.push((b, items[b..e].iter().map(&f).collect::<Vec<R>>()));
+                    }
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+            .collect()
+    });
+    blocks.sort_unstable_by_key(|b| b.0);
+    blocks.into_iter().flat_map(|b| b.1).collect()
+}
+
+/// [`TriMesh::contains`] and [`TriMesh::distance`] of one mesh, with the same answers, faster:
+/// a point outside the mesh's bounding box is outside its convex hull, where the winding
+/// number is below one half whether or not the mesh is closed, so it is not summed there; and
+/// distances look only at the triangles near the point.
+struct Solid<'a> {
+    mesh: &'a TriMesh,
+    lo: Point3<f64>,
+    hi: Point3<f64>,
+    tree: TriangleTree<'a>,
+}
+
+impl<'a> Solid<'a> {
+    fn new(mesh: &'a TriMesh) -> Self {
+        let (lo, hi) = mesh.bounds();
+        Self {
+            mesh,
+            lo,
+            hi,
+            tree: TriangleTree::new(mesh),
+        }
+    }
+
+    fn contains(&self, p: &Point3<f64>) -> bool {
+        let inside_box = (0..3).all(|k| p[k] >= self.lo[k] && p[k] <= self.hi[k]);
+        inside_box && self.mesh.contains(p)
+    }
+
+    fn distance(&self, p: &Point3<f64>) -> f64 {
+        self.tree.distance(p)
+    }
 }
 
 /// Points spread evenly over the unit sphere (a Fibonacci lattice).
@@ -143,14 +228,14 @@ fn refine(mesh: &TriMesh, h: f64) -> (Vec<Point3<f64>>, Vec<[usize; 3]>) {
 
 /// A uniform grid of cells over a box, each listing the items whose anchor point falls in it, for
 /// "what lies near this sphere" queries.
-struct Grid {
+struct Grid<T = u32> {
     lo: Point3<f64>,
     cell: f64,
     dims: [usize; 3],
-    cells: Vec<Vec<u32>>,
+    cells: Vec<Vec<T>>,
 }
 
-impl Grid {
+impl<T: Copy> Grid<T> {
     fn new(lo: Point3<f64>, hi: Point3<f64>, cell: f64) -> Self {
         let dims = [0, 1, 2].map(|k| (((hi[k] - lo[k]) / cell).floor() as usize + 1).min(512));
         Self {
@@ -165,21 +250,61 @@ impl Grid {
         (((x - self.lo[k]) / self.cell).floor().max(0.0) as usize).min(self.dims[k] - 1)
     }
 
-    fn insert(&mut self, p: &Point3<f64>, item: u32) {
+    fn insert(&mut self, p: &Point3<f64>, item: T) {
         let (i, j, k) = (self.coord(p.x, 0), self.coord(p.y, 1), self.coord(p.z, 2));
         self.cells[(i * self.dims[1] + j) * self.dims[2] + k].push(item);
     }
 
-    /// Calls `f` with every item anchored within the box `centre +- reach`.
-    fn near(&self, centre: &Point3<f64>, reach: f64, mut f: impl FnMut(u32)) {
+    /// Calls `f` with every item anchored within `reach` of `centre`, and some others from the
+    /// cells that ball touches (cells wholly outside it are skipped). Items anchored off the
+    /// grid sit in its border cells, which are never skipped.
+    fn near(&self, centre: &Point3<f64>, reach: f64, mut f: impl FnMut(T)) {
+        self.cells_near(centre, reach, |items, _| items.iter().for_each(|&i| f(i)));
+    }
+
+    /// Calls `f` with the items of every cell the ball touches (see [`Grid::near`]), and
+    /// whether the cell lies wholly inside the ball, so that every item anchored in it is within
+    /// `reach` of `centre` (never said of a border cell).
+    fn cells_near(&self, centre: &Point3<f64>, reach: f64, mut f: impl FnMut(&[T], bool)) {
         let lo = [0, 1, 2].map(|k| self.coord(centre[k] - reach, k));
         let hi = [0, 1, 2].map(|k| self.coord(centre[k] + reach, k));
+        let border = |i: usize, k: usize| i == 0 || i + 1 == self.dims[k];
+        // How far `centre` lies outside cell `i` along axis `k` (0 for a border cell, which
+        // also holds the items beyond the grid), and how far its farther side is.
+        let gaps = |i: usize, k: usize| {
+            let a = self.lo[k] + i as f64 * self.cell;
+            let (near, far) = (a - centre[k], centre[k] - (a + self.cell));
+            let gap = if border(i, k) {
+                0.0
+            } else {
+                near.max(far).max(0.0)
+            };
+            (gap, near.abs().max(far.abs()))
+        };
+        // A little slack both ways, so that rounding in the cell bounds cannot skip an item on
+        // the ball nor take in one just outside it.
+        let outer = (reach * (1.0 + 1e-9) + 1e-12).powi(2);
+        let inner = reach * reach * (1.0 - 1e-9);
         for i in lo[0]..=hi[0] {
+            let (gi, fi) = gaps(i, 0);
             for j in lo[1]..=hi[1] {
+                let (gj, fj) = gaps(j, 1);
+                if gi * gi + gj * gj > outer {
+                    continue;
+                }
                 for k in lo[2]..=hi[2] {
-                    for &item in &self.cells[(i * self.dims[1] + j) * self.dims[2] + k] {
-                        f(item);
+                    let (gk, fk) = gaps(k, 2);
+                    if gi * gi + gj * gj + gk * gk > outer {
+                        continue;
                     }
+                    let whole = fi * fi + fj * fj + fk * fk <= inner
+                        && !border(i, 0)
+                        && !border(j, 1)
+                        && !border(k, 2);
+                    f(
+                        &self.cells[(i * self.dims[1] + j) * self.dims[2] + k],
+                        whole,
+                    );
                 }
             }
         }
@@ -188,7 +313,12 @@ impl Grid {
 
 /// Candidate centres near the surface: from points spread over every triangle, steps of
 /// `depths` along the inward normal, kept when inside the mesh.
-fn offset_centres(mesh: &TriMesh, spacing: f64, depths: &[f64]) -> Vec<Point3<f64>> {
+fn offset_centres(
+    mesh: &TriMesh,
+    spacing: f64,
+    depths: &[f64],
+    threads: usize,
+) -> Vec<Point3<f64>> {
     // Outward normals when the signed volume is positive (counter-clockwise seen from outside).
     let volume: f64 = (0..mesh.triangles.len())
         .map(|k| {
@@ -197,12 +327,14 @@ fn offset_centres(mesh: &TriMesh, spacing: f64, depths: &[f64]) -> Vec<Point3<f6
         })
         .sum();
     let inward = if volume >= 0.0 { -1.0 } else { 1.0 };
-    let mut out = Vec::new();
-    for k in 0..mesh.triangles.len() {
+    let solid = Solid::new(mesh);
+    let triangles: Vec<usize> = (0..mesh.triangles.len()).collect();
+    let per_triangle = par_map(&triangles, threads, |&k| {
+        let mut out = Vec::new();
         let [a, b, c] = mesh.corners(k);
         let n = (b - a).cross(&(c - a));
         let Some(n) = n.try_normalize(1e-18) else {
-            continue;
+            return out;
         };
         let longest = (b - a).norm().max((c - b).norm()).max((a - c).norm());
         let m = ((longest / spacing).ceil() as usize).clamp(1, 200);
@@ -212,14 +344,15 @@ fn offset_centres(mesh: &TriMesh, spacing: f64, depths: &[f64]) -> Vec<Point3<f6
                 let p = a + (b - a) * u + (c - a) * v;
                 for &d in depths {
                     let centre = p + n * (inward * d);
-                    if mesh.contains(&centre) {
+                    if solid.contains(&centre) {
                         out.push(centre);
                     }
                 }
             }
         }
-    }
-    out
+        out
+    });
+    per_triangle.concat()
 }
 
 /// Fits spheres to one closed mesh (see the module docs).
@@ -247,37 +380,36 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
     // The grid follows the mesh's size, not the tolerance: thin parts still get candidates.
     let g = (size / 40.0).max(5e-4);
     let counts = extent.map(|e| ((e / g).floor() as usize).max(1));
-    let mut interior: Vec<Point3<f64>> = Vec::new();
-    for i in 0..counts.x {
-        for j in 0..counts.y {
-            for k in 0..counts.z {
-                let c = lo
-                    + Vector3::new(
-                        (i as f64 + 0.5) * extent.x / counts.x as f64,
-                        (j as f64 + 0.5) * extent.y / counts.y as f64,
-                        (k as f64 + 0.5) * extent.z / counts.z as f64,
-                    );
-                if mesh.contains(&c) {
-                    interior.push(c);
-                }
-            }
-        }
-    }
+    let solid = Solid::new(mesh);
+    let threads = settings.threads;
+    let rows: Vec<(usize, usize)> = (0..counts.x)
+        .flat_map(|i| (0..counts.y).map(move |j| (i, j)))
+        .collect();
+    let interior: Vec<Point3<f64>> = par_map(&rows, threads, |&(i, j)| {
+        (0..counts.z)
+            .map(|k| {
+                lo + Vector3::new(
+                    (i as f64 + 0.5) * extent.x / counts.x as f64,
+                    (j as f64 + 0.5) * extent.y / counts.y as f64,
+                    (k as f64 + 0.5) * extent.z / counts.z as f64,
+                )
+            })
+            .filter(|c| solid.contains(c))
+            .collect::<Vec<_>>()
+    })
+    .concat();
     // Centres near the surface, where tight spheres must sit (by edges and corners above all).
     let depths: Vec<f64> = [0.5, 1.0, 2.0, 4.0, 8.0, 16.0]
         .iter()
         .map(|f| f * tol)
         .filter(|&d| d < 0.5 * size)
         .collect();
-    let mut centres = offset_centres(mesh, (2.0 * tol).max(size / 150.0), &depths);
+    let mut centres = offset_centres(mesh, (2.0 * tol).max(size / 150.0), &depths, threads);
     centres.extend_from_slice(&interior);
-    let candidates: Vec<Sphere> = centres
-        .iter()
-        .map(|&c| Sphere {
-            center: c,
-            radius: mesh.distance(&c) + tol,
-        })
-        .collect();
+    let candidates: Vec<Sphere> = par_map(&centres, threads, |&c| Sphere {
+        center: c,
+        radius: solid.distance(&c) + tol,
+    });
 
     // Elements to cover: small triangles, then interior points (as one-point elements), anchored
     // in a grid by their first corner.
@@ -292,22 +424,41 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
             [p, p, p]
         }
     };
+    // The triangles (with their corners, at hand in the cell) and the points in grids of their
+    // own: a point's cell wholly inside a sphere puts the point inside it without a test.
     let pad = Vector3::repeat(2.0 * h);
-    let mut grid = Grid::new(lo - pad, hi + pad, (4.0 * tol).max(size / 60.0));
-    for e in 0..n_elem {
-        grid.insert(&element_points(e)[0], e as u32);
+    let cell = (2.0 * tol).max(size / 60.0);
+    let mut tri_grid = Grid::new(lo - pad, hi + pad, cell);
+    let mut point_grid = Grid::new(lo - pad, hi + pad, cell);
+    for (e, t) in tris.iter().enumerate() {
+        let corners = [points[t[0]], points[t[1]], points[t[2]]];
+        tri_grid.insert(&corners[0], (e as u32, corners));
     }
-    let contains_elem = |s: &Sphere, e: usize| element_points(e).iter().all(|p| s.contains(p));
+    for (k, p) in interior.iter().enumerate() {
+        point_grid.insert(p, (n_tri + k) as u32);
+    }
+    // The elements a sphere holds (in no particular order: the cover below treats them as sets).
     let members_of = |s: &Sphere| -> Vec<u32> {
         let mut list = Vec::new();
-        grid.near(&s.center, s.radius, |e| {
-            if contains_elem(s, e as usize) {
+        tri_grid.near(&s.center, s.radius, |(e, corners)| {
+            if corners.iter().all(|p| s.contains(p)) {
                 list.push(e);
+            }
+        });
+        point_grid.cells_near(&s.center, s.radius, |items, whole| {
+            if whole {
+                list.extend_from_slice(items);
+            } else {
+                list.extend(
+                    items
+                        .iter()
+                        .filter(|&&e| s.contains(&interior[e as usize - n_tri])),
+                );
             }
         });
         list
     };
-    let cover_lists: Vec<Vec<u32>> = candidates.iter().map(members_of).collect();
+    let cover_lists: Vec<Vec<u32>> = par_map(&candidates, threads, members_of);
 
     // Lazy greedy set cover: a candidate's gain only shrinks as elements get covered.
     let mut covered = vec![false; n_elem];
@@ -357,7 +508,7 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
     let mut order: Vec<usize> = (0..chosen.len()).collect();
     order.sort_by(|&a, &b| chosen[a].radius.total_cmp(&chosen[b].radius));
     let mut count = vec![0u32; n_elem];
-    let members: Vec<Vec<u32>> = chosen.iter().map(members_of).collect();
+    let members: Vec<Vec<u32>> = par_map(&chosen, threads, members_of);
     for list in &members {
         for &e in list {
             count[e as usize] += 1;
@@ -377,11 +528,12 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
         .zip(keep)
         .filter_map(|(s, k)| k.then_some(s))
         .collect();
-    let worst_excess = measure_excess(
+    let worst_excess = measure_excess_on(
         mesh,
         &spheres,
         settings.excess_spacing,
         settings.excess_samples,
+        threads,
     );
     let excess_bound = excess_bound(mesh, &spheres);
     Ok(MeshFit {
@@ -397,11 +549,12 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
 /// centre outside at distance `d`, `radius + d`. The largest of these over all spheres.
 #[must_use]
 pub fn excess_bound(mesh: &TriMesh, spheres: &[Sphere]) -> f64 {
+    let solid = Solid::new(mesh);
     spheres
         .iter()
         .map(|s| {
-            let d = mesh.distance(&s.center);
-            if mesh.contains(&s.center) {
+            let d = solid.distance(&s.center);
+            if solid.contains(&s.center) {
                 s.radius - d
             } else {
                 s.radius + d
@@ -415,8 +568,20 @@ pub fn excess_bound(mesh: &TriMesh, spheres: &[Sphere]) -> f64 {
 /// boundary of the union (inside no other sphere) and outside the mesh is measured to the mesh
 /// surface. The true worst excess exceeds this by at most about `spacing / 2` (distance to the mesh
 /// changes no faster than position); [`excess_bound`] gives a guaranteed bound.
+/// The samples are measured on every core.
 #[must_use]
 pub fn measure_excess(mesh: &TriMesh, spheres: &[Sphere], spacing: f64, min_samples: usize) -> f64 {
+    measure_excess_on(mesh, spheres, spacing, min_samples, 0)
+}
+
+/// [`measure_excess`] on `threads` threads (0: one per core).
+fn measure_excess_on(
+    mesh: &TriMesh,
+    spheres: &[Sphere],
+    spacing: f64,
+    min_samples: usize,
+    threads: usize,
+) -> f64 {
     if spheres.is_empty() {
         return 0.0;
     }
@@ -439,29 +604,46 @@ pub fn measure_excess(mesh: &TriMesh, spheres: &[Sphere], spacing: f64, min_samp
     for (i, s) in spheres.iter().enumerate() {
         grid.insert(&s.center, i as u32);
     }
-    let mut worst = 0.0f64;
-    for (i, s) in spheres.iter().enumerate() {
+    let solid = Solid::new(mesh);
+    let order: Vec<usize> = (0..spheres.len()).collect();
+    // The worst excess so far, shared by the threads (the bits of a non-negative float order
+    // as the float does).
+    let worst_bits = AtomicU64::new(0.0f64.to_bits());
+    par_map(&order, threads, |&i| {
+        let s = &spheres[i];
+        // The spheres that can bury a point of this one's surface: those it overlaps (with a
+        // margin for rounding; a few extra are only tested in vain).
+        let mut others: Vec<&Sphere> = Vec::new();
+        grid.near(&s.center, s.radius + r_max, |j| {
+            let t = &spheres[j as usize];
+            let reach = s.radius + t.radius;
+            if j as usize != i && (s.center - t.center).norm_squared() <= reach * reach * 1.001 {
+                others.push(t);
+            }
+        });
         // Samples spaced at most `spacing`: area per point 4 pi r^2 / n <= spacing^2.
         let area = 4.0 * std::f64::consts::PI * s.radius * s.radius;
         let n = ((area / (spacing * spacing)).ceil() as usize).clamp(min_samples.max(16), 400_000);
         for d in unit_sphere_points(n) {
             let p = s.center + d * s.radius;
-            let mut buried = false;
-            grid.near(&p, r_max, |j| {
-                let t = &spheres[j as usize];
-                if j as usize != i
-                    && (p - t.center).norm_squared() < (t.radius * t.radius) * (1.0 - 1e-12)
-                {
-                    buried = true;
-                }
+            // Neighbouring samples are mostly buried by the same sphere: it moves to the front.
+            let burier = others.iter().position(|t| {
+                (p - t.center).norm_squared() < (t.radius * t.radius) * (1.0 - 1e-12)
             });
-            if buried || mesh.contains(&p) {
+            if let Some(k) = burier {
+                others.swap(0, k);
                 continue;
             }
-            worst = worst.max(mesh.distance(&p));
+            // A sample nearer the surface than the worst so far cannot change it, inside the
+            // mesh or out: only the farther ones are measured and tested.
+            let worst = f64::from_bits(worst_bits.load(Ordering::Relaxed));
+            if solid.tree.within(&p, worst) || solid.contains(&p) {
+                continue;
+            }
+            worst_bits.fetch_max(solid.distance(&p).to_bits(), Ordering::Relaxed);
         }
-    }
-    worst
+    });
+    f64::from_bits(worst_bits.load(Ordering::Relaxed))
 }
 
 /// How many of `per_triangle` seeded random points on every triangle of `mesh` lie outside the
@@ -566,6 +748,29 @@ fn round_out(s: &Sphere) -> Sphere {
     }
 }
 
+/// Where [`fit_robot_with`] is.
+#[derive(Debug, Clone, Copy)]
+pub enum FitStep<'a> {
+    /// Link `index` (counting from 0) of the `links` that have collision geometry is next.
+    Begin {
+        /// The link's name.
+        link: &'a str,
+        /// Its place in the order.
+        index: usize,
+        /// How many links are fitted in all.
+        links: usize,
+    },
+    /// Link `index` is fitted.
+    Done {
+        /// What it got.
+        spheres: &'a LinkSpheres,
+        /// Its place in the order.
+        index: usize,
+        /// How many links are fitted in all.
+        links: usize,
+    },
+}
+
 /// Fits every link of `robot` (see [`link_geometry`] for how meshes are found).
 ///
 /// # Errors
@@ -576,9 +781,31 @@ pub fn fit_robot(
     mesh_dirs: &[PathBuf],
     settings: &FitSettings,
 ) -> Result<CollisionSpheres> {
+    fit_robot_with(robot, urdf_dir, mesh_dirs, settings, &mut |_| {})
+}
+
+/// [`fit_robot`], telling `progress` as each link begins and ends (a link of a detailed mesh
+/// takes seconds).
+///
+/// # Errors
+/// The errors of [`fit_robot`].
+pub fn fit_robot_with(
+    robot: &Robot,
+    urdf_dir: Option<&Path>,
+    mesh_dirs: &[PathBuf],
+    settings: &FitSettings,
+    progress: &mut dyn FnMut(FitStep<'_>),
+) -> Result<CollisionSpheres> {
     settings.validate()?;
     let mut links = Vec::new();
-    for g in link_geometry(robot, urdf_dir, mesh_dirs, settings)? {
+    let geometry = link_geometry(robot, urdf_dir, mesh_dirs, settings)?;
+    let count = geometry.len();
+    for (index, g) in geometry.into_iter().enumerate() {
+        progress(FitStep::Begin {
+            link: &g.link,
+            index,
+            links: count,
+        });
         let fit = fit_mesh(&g.mesh, settings)?;
         let coarse_settings = FitSettings {
             tolerance: settings.coarse_tolerance.max(settings.tolerance),
@@ -613,6 +840,13 @@ pub fn fit_robot(
             excess_bound: up(fit.excess_bound),
             mesh_vertices: g.mesh.vertices.len(),
         });
+        if let Some(done) = links.last() {
+            progress(FitStep::Done {
+                spheres: done,
+                index,
+                links: count,
+            });
+        }
     }
     Ok(CollisionSpheres {
         format: SPHERES_FORMAT.to_owned(),
@@ -626,6 +860,179 @@ pub fn fit_robot(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// A box and a cylinder prism in one mesh: triangles of many sizes and slants.
+    fn two_part_mesh() -> TriMesh {
+        let mut mesh = TriMesh::cuboid(&Vector3::new(0.05, 0.03, 0.08));
+        let pose =
+            nalgebra::Isometry3::new(Vector3::new(0.02, 0.04, 0.1), Vector3::new(0.4, 0.2, 0.0));
+        mesh.append(&TriMesh::cylinder(0.03, 0.12, 24), &pose);
+        mesh
+    }
+
+    /// Seeded points around the mesh's bounding box, grown by `margin`.
+    fn points_around(mesh: &TriMesh, margin: f64, n: usize, seed: u64) -> Vec<Point3<f64>> {
+        let (lo, hi) = mesh.bounds();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+        (0..n)
+            .map(|_| {
+                Point3::from(Vector3::from_fn(|k, _| {
+                    rng.random_range(lo[k] - margin..=hi[k] + margin)
+                }))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn par_map_keeps_the_order_of_the_items() {
+        let items: Vec<u64> = (0..1003).collect();
+        let serial: Vec<u64> = items.iter().map(|x| x * x + 1).collect();
+        for threads in [1, 2, 3, 8, 5000] {
+            assert_eq!(
+                par_map(&items, threads, |x| x * x + 1),
+                serial,
+                "{threads} threads"
+            );
+        }
+        assert!(par_map(&items[..0], 4, |x| *x).is_empty());
+    }
+
+    #[test]
+    fn the_triangle_tree_gives_the_meshes_own_distances() {
+        let mesh = two_part_mesh();
+        let tree = TriangleTree::new(&mesh);
+        for p in points_around(&mesh, 0.05, 3000, 7) {
+            let d = mesh.distance(&p);
+            assert_eq!(tree.distance(&p), d, "at {p}");
+            assert!(tree.within(&p, d * (1.0 + 1e-6) + 1e-12), "at {p}");
+            assert!(!tree.within(&p, d * (1.0 - 1e-6)), "at {p}");
+        }
+    }
+
+    #[test]
+    fn the_solids_inside_test_is_the_winding_numbers() {
+        let mesh = two_part_mesh();
+        let solid = Solid::new(&mesh);
+        let points = points_around(&mesh, 0.05, 3000, 8);
+        let inside = points.iter().filter(|p| mesh.contains(p)).count();
+        // Both answers occur, outside the box and in it.
+        assert!(inside > 100 && inside < 2900, "{inside}");
+        for p in &points {
+            assert_eq!(solid.contains(p), mesh.contains(p), "at {p}");
+        }
+    }
+
+    #[test]
+    fn the_grid_visits_every_item_in_reach_and_whole_cells_only_hold_such_items() {
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(9);
+        let lo = Point3::new(-0.1, -0.2, 0.0);
+        let hi = Point3::new(0.3, 0.1, 0.2);
+        let mut grid = Grid::new(lo, hi, 0.013);
+        // Some items lie beyond the grid, in its border cells.
+        let items: Vec<Point3<f64>> = (0..4000)
+            .map(|_| {
+                Point3::from(Vector3::from_fn(|k, _| {
+                    rng.random_range(lo[k] - 0.05..hi[k] + 0.05)
+                }))
+            })
+            .collect();
+        for (i, p) in items.iter().enumerate() {
+            grid.insert(p, i as u32);
+        }
+        let mut wholes = 0;
+        for _ in 0..300 {
+            let c = Point3::from(Vector3::from_fn(|k, _| {
+                rng.random_range(lo[k] - 0.05..hi[k] + 0.05)
+            }));
+            let reach = rng.random_range(0.0..0.12);
+            let mut seen = vec![false; items.len()];
+            grid.cells_near(&c, reach, |cell, whole| {
+                for &i in cell {
+                    seen[i as usize] = true;
+                    if whole {
+                        wholes += 1;
+                        assert!(
+                            (items[i as usize] - c).norm() <= reach,
+                            "item {i} off a whole cell"
+                        );
+                    }
+                }
+            });
+            for (i, p) in items.iter().enumerate() {
+                if (p - c).norm() <= reach {
+                    assert!(seen[i], "item {i} within reach not visited");
+                }
+            }
+        }
+        assert!(wholes > 1000, "{wholes}");
+    }
+
+    /// The excess measured as it is defined, every sample against every other sphere and every
+    /// triangle.
+    fn plain_excess(mesh: &TriMesh, spheres: &[Sphere], spacing: f64, min_samples: usize) -> f64 {
+        let mut worst = 0.0f64;
+        for (i, s) in spheres.iter().enumerate() {
+            let area = 4.0 * std::f64::consts::PI * s.radius * s.radius;
+            let n =
+                ((area / (spacing * spacing)).ceil() as usize).clamp(min_samples.max(16), 400_000);
+            for d in unit_sphere_points(n) {
+                let p = s.center + d * s.radius;
+                let buried = spheres.iter().enumerate().any(|(j, t)| {
+                    j != i && (p - t.center).norm_squared() < (t.radius * t.radius) * (1.0 - 1e-12)
+                });
+                if !buried && !mesh.contains(&p) {
+                    worst = worst.max(mesh.distance(&p));
+                }
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn the_measured_excess_is_the_plain_measures() {
+        let mesh = two_part_mesh();
+        let settings = FitSettings {
+            tolerance: 0.01,
+            excess_spacing: 2e-3,
+            ..FitSettings::default()
+        };
+        let fit = fit_mesh(&mesh, &settings).expect("fit");
+        // Add spheres that reach out farther, some centred outside the mesh.
+        let mut spheres = fit.spheres.clone();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        for p in points_around(&mesh, 0.02, 12, 4) {
+            spheres.push(Sphere {
+                center: p,
+                radius: rng.random_range(0.005..0.03),
+            });
+        }
+        for set in [&fit.spheres, &spheres] {
+            let plain = plain_excess(&mesh, set, 2e-3, 64);
+            for threads in [1, 3] {
+                assert_eq!(measure_excess_on(&mesh, set, 2e-3, 64, threads), plain);
+            }
+        }
+        assert!(plain_excess(&mesh, &spheres, 2e-3, 64) > fit.worst_excess + 1e-3);
+    }
+
+    #[test]
+    fn fits_are_the_same_on_any_number_of_threads() {
+        let mesh = two_part_mesh();
+        let fit = |threads| {
+            let settings = FitSettings {
+                tolerance: 0.008,
+                excess_spacing: 2e-3,
+                threads,
+                ..FitSettings::default()
+            };
+            fit_mesh(&mesh, &settings).expect("fit")
+        };
+        let one = fit(1);
+        assert!(one.spheres.len() > 20, "{}", one.spheres.len());
+        assert_eq!(fit(2), one);
+        assert_eq!(fit(7), one);
+    }
 
     #[test]
     fn excess_of_a_known_sphere_is_measured_and_bounded() {

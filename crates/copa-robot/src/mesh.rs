@@ -230,6 +230,197 @@ impl TriMesh {
     }
 }
 
+/// A bounding-volume hierarchy over the triangles of a mesh, for distance queries that look at
+/// the triangles near a point only. Its answers are those of [`TriMesh::distance`]: a box is
+/// passed over only when it lies farther than the best distance by more than rounding could
+/// account for.
+#[derive(Debug)]
+pub(crate) struct TriangleTree<'a> {
+    mesh: &'a TriMesh,
+    /// Triangle indices, each node's a contiguous range.
+    order: Vec<u32>,
+    nodes: Vec<TreeNode>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct TreeNode {
+    lo: [f64; 3],
+    hi: [f64; 3],
+    /// A leaf's range in `order`; for an inner node `len` is 0 and `start` is its first child
+    /// (the second follows it).
+    start: u32,
+    len: u32,
+}
+
+/// Most triangles in a leaf.
+const LEAF: usize = 4;
+
+impl<'a> TriangleTree<'a> {
+    pub(crate) fn new(mesh: &'a TriMesh) -> Self {
+        let n = mesh.triangles.len();
+        let mut boxes = Vec::with_capacity(n);
+        for k in 0..n {
+            let [a, b, c] = mesh.corners(k);
+            let lo = a.inf(&b).inf(&c);
+            let hi = a.sup(&b).sup(&c);
+            boxes.push(([lo.x, lo.y, lo.z], [hi.x, hi.y, hi.z]));
+        }
+        let mut tree = Self {
+            mesh,
+            order: (0..n as u32).collect(),
+            nodes: Vec::with_capacity(2 * n.div_ceil(LEAF) + 1),
+        };
+        if n > 0 {
+            tree.nodes.push(TreeNode {
+                lo: [0.0; 3],
+                hi: [0.0; 3],
+                start: 0,
+                len: 0,
+            });
+            tree.build(0, 0, n, &boxes);
+        }
+        tree
+    }
+
+    /// Fills node `at` with the triangles `order[start..end]`.
+    fn build(&mut self, at: usize, start: usize, end: usize, boxes: &[([f64; 3], [f64; 3])]) {
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        let mut clo = [f64::INFINITY; 3];
+        let mut chi = [f64::NEG_INFINITY; 3];
+        for &k in &self.order[start..end] {
+            let (a, b) = boxes[k as usize];
+            for d in 0..3 {
+                lo[d] = lo[d].min(a[d]);
+                hi[d] = hi[d].max(b[d]);
+                let c = 0.5 * (a[d] + b[d]);
+                clo[d] = clo[d].min(c);
+                chi[d] = chi[d].max(c);
+            }
+        }
+        if end - start <= LEAF {
+            self.nodes[at] = TreeNode {
+                lo,
+                hi,
+                start: start as u32,
+                len: (end - start) as u32,
+            };
+            return;
+        }
+        let axis = (0..3)
+            .max_by(|&x, &y| (chi[x] - clo[x]).total_cmp(&(chi[y] - clo[y])))
+            .unwrap_or(0);
+        let mid = start + (end - start) / 2;
+        let centre = |k: &u32| {
+            let (a, b) = boxes[*k as usize];
+            a[axis] + b[axis]
+        };
+        self.order[start..end]
+            .select_nth_unstable_by(mid - start, |x, y| centre(x).total_cmp(&centre(y)));
+        let first = self.nodes.len();
+        let blank = self.nodes[at];
+        self.nodes.push(blank);
+        self.nodes.push(blank);
+        self.nodes[at] = TreeNode {
+            lo,
+            hi,
+            start: first as u32,
+            len: 0,
+        };
+        self.build(first, start, mid, boxes);
+        self.build(first + 1, mid, end, boxes);
+    }
+
+    /// Squared distance from `p` to node `i`'s box.
+    fn box_distance2(&self, i: usize, p: &Point3<f64>) -> f64 {
+        let n = &self.nodes[i];
+        (0..3)
+            .map(|d| {
+                let g = (n.lo[d] - p[d]).max(p[d] - n.hi[d]).max(0.0);
+                g * g
+            })
+            .sum()
+    }
+
+    fn triangle_distance2(&self, k: u32, p: &Point3<f64>) -> f64 {
+        let [a, b, c] = self.mesh.corners(k as usize);
+        (closest_on_triangle(p, &a, &b, &c) - p).norm_squared()
+    }
+
+    /// Visits the leaves' triangles nearest first (by box), stopping when `visit` says so or
+    /// when every box left is farther than `bound()` (a squared distance), with slack for
+    /// rounding.
+    fn search(
+        &self,
+        p: &Point3<f64>,
+        mut bound: impl FnMut() -> f64,
+        mut visit: impl FnMut(f64) -> bool,
+    ) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let beyond = |d2: f64, b: f64| d2 > b * (1.0 + 1e-9) + 1e-18;
+        let mut stack: Vec<(f64, u32)> = vec![(self.box_distance2(0, p), 0)];
+        while let Some((d2, i)) = stack.pop() {
+            if beyond(d2, bound()) {
+                continue;
+            }
+            let n = self.nodes[i as usize];
+            if n.len > 0 {
+                for &k in &self.order[n.start as usize..(n.start + n.len) as usize] {
+                    if visit(self.triangle_distance2(k, p)) {
+                        return;
+                    }
+                }
+                continue;
+            }
+            let (a, b) = (n.start, n.start + 1);
+            let (da, db) = (
+                self.box_distance2(a as usize, p),
+                self.box_distance2(b as usize, p),
+            );
+            // The nearer child is popped first.
+            if da <= db {
+                stack.push((db, b));
+                stack.push((da, a));
+            } else {
+                stack.push((da, a));
+                stack.push((db, b));
+            }
+        }
+    }
+
+    /// [`TriMesh::distance`], the same value.
+    pub(crate) fn distance(&self, p: &Point3<f64>) -> f64 {
+        let best = std::cell::Cell::new(f64::INFINITY);
+        self.search(
+            p,
+            || best.get(),
+            |d2| {
+                best.set(best.get().min(d2));
+                false
+            },
+        );
+        best.get().sqrt()
+    }
+
+    /// Whether [`TriMesh::distance`] of `p` is below `r` (a distance within a few rounding
+    /// steps of `r` may be answered either way).
+    pub(crate) fn within(&self, p: &Point3<f64>, r: f64) -> bool {
+        let r2 = r * r * (1.0 - 4.0 * f64::EPSILON);
+        let mut found = false;
+        self.search(
+            p,
+            || r2,
+            |d2| {
+                found = d2 <= r2;
+                found
+            },
+        );
+        found
+    }
+}
+
 /// The point of triangle `abc` nearest `p` (by the Voronoi regions of its corners and edges).
 #[must_use]
 pub fn closest_on_triangle(
