@@ -1,6 +1,6 @@
 //! `copa capture`: inspect and convert captures (capture folders and MCAP files).
 
-use std::io::{IsTerminal, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -13,6 +13,7 @@ use copa_capture::mcap_out::{DepthEncoding, Ros2WriteOptions};
 use copa_capture::observation::{CameraTopics, ObservationOptions};
 
 use crate::exit::bad;
+use crate::progress::Bar;
 
 /// `copa capture` subcommands.
 #[derive(Debug, Subcommand)]
@@ -103,41 +104,6 @@ pub struct ConvertArgs {
     /// Store depth as 16-bit millimetres (as the RealSense does) instead of exact 32-bit metres.
     #[arg(long)]
     millimetres: bool,
-}
-
-/// A progress bar on stderr when it is a terminal; nothing otherwise.
-struct Bar(Option<indicatif::ProgressBar>);
-
-impl Bar {
-    fn new(what: &str) -> Bar {
-        if !std::io::stderr().is_terminal() {
-            return Bar(None);
-        }
-        let bar = indicatif::ProgressBar::new(0);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({eta})")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        bar.set_message(what.to_string());
-        Bar(Some(bar))
-    }
-
-    fn update(&self, done: u64, total: Option<u64>) {
-        if let Some(b) = &self.0 {
-            if let Some(t) = total {
-                b.set_length(t);
-            }
-            b.set_position(done);
-        }
-    }
-}
-
-impl Drop for Bar {
-    fn drop(&mut self) {
-        if let Some(b) = &self.0 {
-            b.finish_and_clear();
-        }
-    }
 }
 
 fn read_mcap(path: &Path) -> Result<McapCapture> {

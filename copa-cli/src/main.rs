@@ -14,6 +14,7 @@ mod parts;
 mod perceive;
 mod plan;
 mod plan_mcap;
+mod progress;
 mod robot;
 mod run;
 mod solve;

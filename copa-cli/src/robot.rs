@@ -5,12 +5,13 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
-use copa_robot::fit::{FitSettings, fit_robot};
+use copa_robot::fit::{FitSettings, FitStep, fit_robot_with};
 use copa_robot::{Chain, IkMode, IkSettings, IkSolver, Robot};
 use nalgebra::{IsometryMatrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
 use crate::exit::{bad, infeasible};
+use crate::progress::Bar;
 
 /// The robot-model subcommands.
 #[derive(Debug, Subcommand)]
@@ -106,29 +107,52 @@ fn fit(a: &FitArgs) -> Result<()> {
         coarse_tolerance: a.coarse_tolerance,
         ..FitSettings::default()
     };
-    let spheres = fit_robot(&robot, a.urdf.parent(), &a.mesh_dirs, &settings).map_err(bad)?;
-    std::fs::write(&a.out, spheres.to_json_string() + "\n")
-        .with_context(|| format!("writing {}", a.out.display()))?;
     let mut out = std::io::stdout().lock();
     writeln!(
         out,
         "robot {}  tolerance {:.4} m",
-        spheres.robot, spheres.tolerance
+        robot.name(),
+        settings.tolerance
     )?;
-    for l in &spheres.links {
-        writeln!(
-            out,
-            "{:24} {:4} spheres  excess {:.4} m (bound {:.4})   coarse {:2} spheres  excess {:.4} m (bound {:.4})  ({} mesh vertices covered)",
-            l.link,
-            l.spheres.len(),
-            l.worst_excess,
-            l.excess_bound,
-            l.coarse.len(),
-            l.coarse_excess,
-            l.coarse_excess_bound,
-            l.mesh_vertices
-        )?;
-    }
+    // Each link's row as soon as it is fitted, under a bar for the link in hand.
+    let bar = Bar::new("fitting");
+    let mut printed = Ok(());
+    let spheres = fit_robot_with(
+        &robot,
+        a.urdf.parent(),
+        &a.mesh_dirs,
+        &settings,
+        &mut |step| match step {
+            FitStep::Begin { link, index, links } => {
+                bar.message(&format!("fitting {link}"));
+                bar.update(index as u64, Some(links as u64));
+            }
+            FitStep::Done { spheres: l, .. } => {
+                let row = bar.suspend(|| {
+                    writeln!(
+                        out,
+                        "{:24} {:4} spheres  excess {:.4} m (bound {:.4})   coarse {:2} spheres  excess {:.4} m (bound {:.4})  ({} mesh vertices covered)",
+                        l.link,
+                        l.spheres.len(),
+                        l.worst_excess,
+                        l.excess_bound,
+                        l.coarse.len(),
+                        l.coarse_excess,
+                        l.coarse_excess_bound,
+                        l.mesh_vertices
+                    )
+                });
+                if printed.is_ok() {
+                    printed = row;
+                }
+            }
+        },
+    )
+    .map_err(bad)?;
+    drop(bar);
+    printed?;
+    std::fs::write(&a.out, spheres.to_json_string() + "\n")
+        .with_context(|| format!("writing {}", a.out.display()))?;
     let worst = spheres
         .links
         .iter()

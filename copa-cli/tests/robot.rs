@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 mod common;
-use common::copa;
+use common::{copa, root};
 
 fn scratch(name: &str) -> PathBuf {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
@@ -91,6 +91,45 @@ fn fit_collision_contains_a_box_and_keeps_urdf_spheres() {
             "corner {p:?} outside"
         );
     }
+}
+
+#[test]
+fn refitting_the_example_arm_writes_its_shipped_spheres_and_a_row_per_link() {
+    let out_file = scratch("fit_arm3").join("spheres.json");
+    let out = copa(&[
+        "robot",
+        "fit-collision",
+        "fixtures/robots/arm3/arm3.urdf",
+        "--out",
+        out_file.to_str().expect("utf-8 path"),
+    ]);
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // The fit is deterministic, whatever the number of cores.
+    let written = std::fs::read_to_string(&out_file).expect("read");
+    let shipped =
+        std::fs::read_to_string(root().join("fixtures/robots/arm3/collision_spheres.json"))
+            .expect("shipped");
+    assert!(
+        written == shipped,
+        "the refit differs from the shipped spheres"
+    );
+    // The header, one row per link in the file's order, then the total.
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert!(lines[0].starts_with("robot arm3"), "{stdout}");
+    let links: Vec<&str> = lines[1..lines.len() - 1]
+        .iter()
+        .map(|l| l.split_whitespace().next().unwrap_or(""))
+        .collect();
+    assert_eq!(links, ["base", "l1", "l2", "l3"], "{stdout}");
+    assert!(
+        lines[lines.len() - 1].starts_with("total 577 fine spheres"),
+        "{stdout}"
+    );
 }
 
 #[test]
