@@ -488,7 +488,9 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
         }
         chosen.push(candidates[i]);
     }
-    // Whatever is left gets a sphere through its own corners.
+    // Whatever is left gets a sphere through its own corners, a little larger so that rounding
+    // cannot leave a corner out of it (its members must hold its element, or the pruning below
+    // could drop the only sphere that covers it).
     for e in 0..n_elem {
         if covered[e] {
             continue;
@@ -496,7 +498,11 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
         let pts = element_points(e);
         let center = Point3::from((pts[0].coords + pts[1].coords + pts[2].coords) / 3.0);
         let radius = pts.iter().map(|p| (p - center).norm()).fold(0.0, f64::max);
-        let s = Sphere { center, radius };
+        let s = Sphere {
+            center,
+            radius: radius * (1.0 + 1e-9) + 1e-12,
+        };
+        debug_assert!(pts.iter().all(|p| s.contains(p)));
         for m in members_of(&s) {
             covered[m as usize] = true;
         }
