@@ -21,8 +21,9 @@
 //! centre. [`surface_points_outside`] checks coverage on seeded random surface points.
 //!
 //! The fit runs on [`FitSettings::threads`] threads (one per core by default) and writes the same
-//! spheres whatever their number. Inside tests skip points outside the mesh's bounding box,
-//! distances look only at nearby triangles (a bounding-volume hierarchy), and the excess is
+//! spheres whatever their number. Inside tests skip points outside the mesh's bounding box and
+//! sum the winding number over far parts of the mesh through their boundary edges, distances
+//! look only at nearby triangles (both on a bounding-volume hierarchy), and the excess is
 //! measured only at samples farther from the surface than the worst found so far; each gives
 //! the answers of the plain computation.
 
@@ -152,10 +153,10 @@ fn par_map<T: Sync, R: Send>(items: &[T], threads: usize, f: impl Fn(&T) -> R + 
 
 /// [`TriMesh::contains`] and [`TriMesh::distance`] of one mesh, with the same answers, faster:
 /// a point outside the mesh's bounding box is outside its convex hull, where the winding
-/// number is below one half whether or not the mesh is closed, so it is not summed there; and
-/// distances look only at the triangles near the point.
+/// number is below one half whether or not the mesh is closed, so it is not summed there;
+/// elsewhere the winding number sums far parts of the mesh through their boundary edges (see
+/// [`TriangleTree`]); and distances look only at the triangles near the point.
 struct Solid<'a> {
-    mesh: &'a TriMesh,
     lo: Point3<f64>,
     hi: Point3<f64>,
     tree: TriangleTree<'a>,
@@ -165,7 +166,6 @@ impl<'a> Solid<'a> {
     fn new(mesh: &'a TriMesh) -> Self {
         let (lo, hi) = mesh.bounds();
         Self {
-            mesh,
             lo,
             hi,
             tree: TriangleTree::new(mesh),
@@ -174,7 +174,7 @@ impl<'a> Solid<'a> {
 
     fn contains(&self, p: &Point3<f64>) -> bool {
         let inside_box = (0..3).all(|k| p[k] >= self.lo[k] && p[k] <= self.hi[k]);
-        inside_box && self.mesh.contains(p)
+        inside_box && self.tree.winding_number(p).abs() > 0.5
     }
 
     fn distance(&self, p: &Point3<f64>) -> f64 {
@@ -913,6 +913,34 @@ mod tests {
             assert_eq!(tree.distance(&p), d, "at {p}");
             assert!(tree.within(&p, d * (1.0 + 1e-6) + 1e-12), "at {p}");
             assert!(!tree.within(&p, d * (1.0 - 1e-6)), "at {p}");
+        }
+    }
+
+    #[test]
+    fn the_trees_winding_number_is_the_meshes_closed_or_open() {
+        let closed = two_part_mesh();
+        let mut open = closed.clone();
+        let kept: Vec<[u32; 3]> = open
+            .triangles
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| k % 7 != 3)
+            .map(|(_, t)| *t)
+            .collect();
+        open.triangles = kept;
+        for mesh in [&closed, &open] {
+            let tree = TriangleTree::new(mesh);
+            assert!(tree.cones() > 0, "no node seen through its boundary");
+            let mut fractions = 0;
+            for p in points_around(mesh, 0.05, 2000, 11) {
+                let (w, plain) = (tree.winding_number(&p), mesh.winding_number(&p));
+                assert!((w - plain).abs() < 1e-9, "{w} vs {plain} at {p}");
+                if (plain.abs() - plain.abs().round()).abs() > 0.01 {
+                    fractions += 1;
+                }
+            }
+            // The open mesh has fractional winding numbers near its holes, the closed one none.
+            assert_eq!(fractions > 0, std::ptr::eq(mesh, &open), "{fractions}");
         }
     }
 

@@ -202,11 +202,7 @@ impl TriMesh {
         let mut total = 0.0;
         for k in 0..self.triangles.len() {
             let [a, b, c] = self.corners(k);
-            let (a, b, c) = (a - p, b - p, c - p);
-            let (la, lb, lc) = (a.norm(), b.norm(), c.norm());
-            let num = a.dot(&b.cross(&c));
-            let den = la * lb * lc + a.dot(&b) * lc + b.dot(&c) * la + c.dot(&a) * lb;
-            total += 2.0 * num.atan2(den);
+            total += solid_angle(p, &a, &b, &c);
         }
         total / (4.0 * std::f64::consts::PI)
     }
@@ -230,16 +226,34 @@ impl TriMesh {
     }
 }
 
-/// A bounding-volume hierarchy over the triangles of a mesh, for distance queries that look at
-/// the triangles near a point only. Its answers are those of [`TriMesh::distance`]: a box is
-/// passed over only when it lies farther than the best distance by more than rounding could
-/// account for.
+/// The signed solid angle of triangle `abc` seen from `p` (Van Oosterom and Strackee).
+fn solid_angle(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>, c: &Point3<f64>) -> f64 {
+    let (a, b, c) = (a - p, b - p, c - p);
+    let (la, lb, lc) = (a.norm(), b.norm(), c.norm());
+    let num = a.dot(&b.cross(&c));
+    let den = la * lb * lc + a.dot(&b) * lc + b.dot(&c) * la + c.dot(&a) * lb;
+    2.0 * num.atan2(den)
+}
+
+/// A bounding-volume hierarchy over the triangles of a mesh, for queries that look at the
+/// triangles near a point only.
+///
+/// - Distances are those of [`TriMesh::distance`]: a box is passed over only when it lies
+///   farther than the best distance by more than rounding could account for.
+/// - Winding numbers are those of [`TriMesh::winding_number`], up to rounding. A node's
+///   triangles `S`, seen from outside its box, subtend the solid angle of the cone `F` from the
+///   box's centre over their boundary edges: `S - F` is closed, and lies in the box, so its
+///   winding number there is 0. The cone has as many triangles as `S` has boundary edges
+///   (after opposite edges cancel), far fewer than `S` has triangles on a fine mesh.
 #[derive(Debug)]
 pub(crate) struct TriangleTree<'a> {
     mesh: &'a TriMesh,
     /// Triangle indices, each node's a contiguous range.
     order: Vec<u32>,
     nodes: Vec<TreeNode>,
+    /// The boundary edges of every node (directed vertex pairs, repeated by multiplicity),
+    /// each node's a contiguous range.
+    edges: Vec<[u32; 2]>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -250,10 +264,50 @@ struct TreeNode {
     /// (the second follows it).
     start: u32,
     len: u32,
+    /// Triangles under the node.
+    triangles: u32,
+    /// The node's range in `edges`.
+    edge_start: u32,
+    edge_len: u32,
 }
 
 /// Most triangles in a leaf.
 const LEAF: usize = 4;
+
+/// A last-in first-out stack that lives on the call stack up to a depth no balanced tree of a
+/// real mesh reaches, and on the heap beyond it.
+struct Stack<T: Copy + Default> {
+    fixed: [T; 64],
+    top: usize,
+    spill: Vec<T>,
+}
+
+impl<T: Copy + Default> Stack<T> {
+    fn new() -> Self {
+        Self {
+            fixed: [T::default(); 64],
+            top: 0,
+            spill: Vec::new(),
+        }
+    }
+
+    fn push(&mut self, x: T) {
+        if self.top < self.fixed.len() {
+            self.fixed[self.top] = x;
+            self.top += 1;
+        } else {
+            self.spill.push(x);
+        }
+    }
+
+    fn pop(&mut self) -> Option<T> {
+        if let Some(x) = self.spill.pop() {
+            return Some(x);
+        }
+        self.top = self.top.checked_sub(1)?;
+        Some(self.fixed[self.top])
+    }
+}
 
 impl<'a> TriangleTree<'a> {
     pub(crate) fn new(mesh: &'a TriMesh) -> Self {
@@ -269,6 +323,7 @@ impl<'a> TriangleTree<'a> {
             mesh,
             order: (0..n as u32).collect(),
             nodes: Vec::with_capacity(2 * n.div_ceil(LEAF) + 1),
+            edges: Vec::new(),
         };
         if n > 0 {
             tree.nodes.push(TreeNode {
@@ -276,10 +331,49 @@ impl<'a> TriangleTree<'a> {
                 hi: [0.0; 3],
                 start: 0,
                 len: 0,
+                triangles: 0,
+                edge_start: 0,
+                edge_len: 0,
             });
             tree.build(0, 0, n, &boxes);
+            tree.boundary(0);
         }
         tree
+    }
+
+    /// Fills in the boundary edges of node `at` and those under it, and returns them.
+    fn boundary(&mut self, at: usize) -> Vec<[u32; 2]> {
+        let n = self.nodes[at];
+        let mut parts: Vec<[u32; 2]> = Vec::new();
+        if n.len > 0 {
+            for &k in &self.order[n.start as usize..(n.start + n.len) as usize] {
+                let t = self.mesh.triangles[k as usize];
+                parts.extend([[t[0], t[1]], [t[1], t[2]], [t[2], t[0]]]);
+            }
+        } else {
+            parts = self.boundary(n.start as usize);
+            parts.extend(self.boundary(n.start as usize + 1));
+        }
+        // Net count of each undirected edge, positive along (low, high).
+        let mut net: std::collections::HashMap<[u32; 2], i64> = std::collections::HashMap::new();
+        for [a, b] in parts {
+            let (key, s) = if a <= b { ([a, b], 1) } else { ([b, a], -1) };
+            *net.entry(key).or_insert(0) += s;
+        }
+        let mut out: Vec<[u32; 2]> = Vec::new();
+        for ([a, b], c) in net {
+            let e = if c > 0 { [a, b] } else { [b, a] };
+            for _ in 0..c.unsigned_abs() {
+                out.push(e);
+            }
+        }
+        // Deterministic order, whatever the map's.
+        out.sort_unstable();
+        let node = &mut self.nodes[at];
+        node.edge_start = self.edges.len() as u32;
+        node.edge_len = out.len() as u32;
+        self.edges.extend_from_slice(&out);
+        out
     }
 
     /// Fills node `at` with the triangles `order[start..end]`.
@@ -298,12 +392,16 @@ impl<'a> TriangleTree<'a> {
                 chi[d] = chi[d].max(c);
             }
         }
+        let triangles = (end - start) as u32;
         if end - start <= LEAF {
             self.nodes[at] = TreeNode {
                 lo,
                 hi,
                 start: start as u32,
-                len: (end - start) as u32,
+                len: triangles,
+                triangles,
+                edge_start: 0,
+                edge_len: 0,
             };
             return;
         }
@@ -326,6 +424,9 @@ impl<'a> TriangleTree<'a> {
             hi,
             start: first as u32,
             len: 0,
+            triangles,
+            edge_start: 0,
+            edge_len: 0,
         };
         self.build(first, start, mid, boxes);
         self.build(first + 1, mid, end, boxes);
@@ -360,7 +461,8 @@ impl<'a> TriangleTree<'a> {
             return;
         }
         let beyond = |d2: f64, b: f64| d2 > b * (1.0 + 1e-9) + 1e-18;
-        let mut stack: Vec<(f64, u32)> = vec![(self.box_distance2(0, p), 0)];
+        let mut stack = Stack::new();
+        stack.push((self.box_distance2(0, p), 0u32));
         while let Some((d2, i)) = stack.pop() {
             if beyond(d2, bound()) {
                 continue;
@@ -388,6 +490,49 @@ impl<'a> TriangleTree<'a> {
                 stack.push((db, b));
             }
         }
+    }
+
+    /// How many nodes have fewer boundary edges than triangles (and so are seen through their
+    /// boundary from outside their box).
+    #[cfg(test)]
+    pub(crate) fn cones(&self) -> usize {
+        self.nodes
+            .iter()
+            .filter(|n| n.len == 0 && n.edge_len < n.triangles)
+            .count()
+    }
+
+    /// [`TriMesh::winding_number`], the same value up to rounding.
+    pub(crate) fn winding_number(&self, p: &Point3<f64>) -> f64 {
+        let mut total = 0.0;
+        let mut stack = Stack::new();
+        if !self.nodes.is_empty() {
+            stack.push(0u32);
+        }
+        while let Some(i) = stack.pop() {
+            let n = self.nodes[i as usize];
+            if n.len > 0 {
+                for &k in &self.order[n.start as usize..(n.start + n.len) as usize] {
+                    let [a, b, c] = self.mesh.corners(k as usize);
+                    total += solid_angle(p, &a, &b, &c);
+                }
+                continue;
+            }
+            let outside = (0..3).any(|d| p[d] < n.lo[d] || p[d] > n.hi[d]);
+            if outside && n.edge_len < n.triangles {
+                let o = Point3::from([0, 1, 2].map(|d| 0.5 * (n.lo[d] + n.hi[d])));
+                let v = &self.mesh.vertices;
+                for [a, b] in
+                    &self.edges[n.edge_start as usize..(n.edge_start + n.edge_len) as usize]
+                {
+                    total += solid_angle(p, &o, &v[*a as usize], &v[*b as usize]);
+                }
+                continue;
+            }
+            stack.push(n.start);
+            stack.push(n.start + 1);
+        }
+        total / (4.0 * std::f64::consts::PI)
     }
 
     /// [`TriMesh::distance`], the same value.
