@@ -8,7 +8,10 @@
 //! of the sphere leaves the mesh at least `distance` from the centre). Centres come from two
 //! sources: a grid over the mesh's bounding box (kept where inside), and points spread over every
 //! triangle stepped inward along its normal by 0.5 to 16 tolerances, which puts tight spheres along
-//! edges and corners where grid points are too far in. A greedy set cover picks candidates by the
+//! edges and corners where grid points are too far in. A triangle shorter than the spacing of
+//! those points gives its corners and centre, each only where no earlier one with a normal within
+//! about 20 degrees lies in the same cell half the spacing wide, so a finely cut mesh gets as many
+//! candidates as its area and edges need, not a dozen per triangle. A greedy set cover picks candidates by the
 //! number of still-uncovered small triangles and interior grid points (a spatial grid limits each
 //! candidate to the elements near it); whatever no candidate covers gets a small sphere of its own.
 //! Redundant spheres are then dropped. The union therefore contains every vertex and the whole
@@ -328,25 +331,67 @@ fn offset_centres(
         .sum();
     let inward = if volume >= 0.0 { -1.0 } else { 1.0 };
     let solid = Solid::new(mesh);
+    let longest = |k: usize| {
+        let [a, b, c] = mesh.corners(k);
+        (b - a).norm().max((c - b).norm()).max((a - c).norm())
+    };
+    // A triangle shorter than the spacing gives its corners and centre, each only if no
+    // earlier one lies in the same cell half the spacing wide with a normal within about 20
+    // degrees: a fine mesh gets as many candidates as its area and its edges call for, not
+    // fifteen per triangle.
+    let normal = |k: usize| {
+        let [a, b, c] = mesh.corners(k);
+        (b - a).cross(&(c - a)).try_normalize(1e-18)
+    };
+    let small_points = |k: usize| {
+        let [a, b, c] = mesh.corners(k);
+        [
+            a,
+            b,
+            c,
+            Point3::from((a.coords + b.coords + c.coords) / 3.0),
+        ]
+    };
+    let mut seen: std::collections::HashSet<[i64; 6]> = std::collections::HashSet::new();
+    let mut kept = vec![[true; 4]; mesh.triangles.len()];
+    for (k, keep) in kept.iter_mut().enumerate() {
+        let Some(n) = normal(k).filter(|_| longest(k) < spacing) else {
+            continue;
+        };
+        for (slot, p) in keep.iter_mut().zip(small_points(k)) {
+            let cell = p.coords.map(|x| (x / (0.5 * spacing)).floor() as i64);
+            let facing = n.map(|x| (3.0 * x).round() as i64);
+            *slot = seen.insert([cell.x, cell.y, cell.z, facing.x, facing.y, facing.z]);
+        }
+    }
     let triangles: Vec<usize> = (0..mesh.triangles.len()).collect();
     let per_triangle = par_map(&triangles, threads, |&k| {
         let mut out = Vec::new();
         let [a, b, c] = mesh.corners(k);
-        let n = (b - a).cross(&(c - a));
-        let Some(n) = n.try_normalize(1e-18) else {
+        let Some(n) = normal(k) else {
             return out;
         };
-        let longest = (b - a).norm().max((c - b).norm()).max((a - c).norm());
-        let m = ((longest / spacing).ceil() as usize).clamp(1, 200);
-        for i in 0..=m {
-            for j in 0..=(m - i) {
-                let (u, v) = (i as f64 / m as f64, j as f64 / m as f64);
-                let p = a + (b - a) * u + (c - a) * v;
-                for &d in depths {
-                    let centre = p + n * (inward * d);
-                    if solid.contains(&centre) {
-                        out.push(centre);
-                    }
+        let points: Vec<Point3<f64>> = if longest(k) < spacing {
+            small_points(k)
+                .into_iter()
+                .zip(kept[k])
+                .filter_map(|(p, keep)| keep.then_some(p))
+                .collect()
+        } else {
+            let m = ((longest(k) / spacing).ceil() as usize).clamp(1, 200);
+            (0..=m)
+                .flat_map(|i| (0..=(m - i)).map(move |j| (i, j)))
+                .map(|(i, j)| {
+                    let (u, v) = (i as f64 / m as f64, j as f64 / m as f64);
+                    a + (b - a) * u + (c - a) * v
+                })
+                .collect()
+        };
+        for p in points {
+            for &d in depths {
+                let centre = p + n * (inward * d);
+                if solid.contains(&centre) {
+                    out.push(centre);
                 }
             }
         }
@@ -1048,6 +1093,49 @@ mod tests {
             }
         }
         assert!(plain_excess(&mesh, &spheres, 2e-3, 64) > fit.worst_excess + 1e-3);
+    }
+
+    #[test]
+    fn a_finely_cut_mesh_gets_candidates_by_its_area_and_spheres_like_a_coarse_one() {
+        let coarse = TriMesh::cuboid(&Vector3::new(0.05, 0.03, 0.02));
+        let (vertices, tris) = refine(&coarse, 0.003);
+        let fine = TriMesh {
+            vertices,
+            triangles: tris
+                .iter()
+                .map(|t| t.map(|i| u32::try_from(i).expect("few points")))
+                .collect(),
+        };
+        assert!(fine.triangles.len() > 2000, "{}", fine.triangles.len());
+        let depths = [0.0025, 0.005, 0.01];
+        let a = offset_centres(&coarse, 0.01, &depths, 1).len();
+        let b = offset_centres(&fine, 0.01, &depths, 1).len();
+        // Three corners at three depths for every small triangle would be fifteen times `a`.
+        assert!(
+            b < 3 * a,
+            "{b} candidates for the fine mesh, {a} for the coarse one"
+        );
+        let settings = FitSettings {
+            excess_spacing: 2e-3,
+            ..FitSettings::default()
+        };
+        let (fit_a, fit_b) = (
+            fit_mesh(&coarse, &settings).expect("fit"),
+            fit_mesh(&fine, &settings).expect("fit"),
+        );
+        assert!(
+            fit_b.spheres.len() * 100 <= fit_a.spheres.len() * 115,
+            "{} spheres for the fine mesh, {} for the coarse one",
+            fit_b.spheres.len(),
+            fit_a.spheres.len()
+        );
+        assert!(fit_b.excess_bound <= settings.tolerance + 1e-9);
+        for v in &fine.vertices {
+            assert!(
+                fit_b.spheres.iter().any(|s| s.contains(v)),
+                "vertex {v} outside"
+            );
+        }
     }
 
     #[test]
