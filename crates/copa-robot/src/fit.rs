@@ -11,9 +11,10 @@
 //! edges and corners where grid points are too far in. A triangle shorter than the spacing of
 //! those points gives its corners and centre, each only where no earlier one with a normal within
 //! about 20 degrees lies in the same cell half the spacing wide, so a finely cut mesh gets as many
-//! candidates as its area and edges need, not a dozen per triangle. A greedy set cover picks candidates by the
-//! number of still-uncovered small triangles and interior grid points (a spatial grid limits each
-//! candidate to the elements near it); whatever no candidate covers gets a small sphere of its own.
+//! candidates as its area and edges need, not three points at every depth for each triangle. A
+//! greedy set cover picks candidates by the number of still-uncovered small triangles and interior
+//! grid points (a spatial grid limits each candidate to the elements near it); whatever no
+//! candidate covers gets a small sphere of its own.
 //! Redundant spheres are then dropped. The union therefore contains every vertex and the whole
 //! surface of the mesh.
 //!
@@ -335,10 +336,6 @@ fn offset_centres(
         let [a, b, c] = mesh.corners(k);
         (b - a).norm().max((c - b).norm()).max((a - c).norm())
     };
-    // A triangle shorter than the spacing gives its corners and centre, each only if no
-    // earlier one lies in the same cell half the spacing wide with a normal within about 20
-    // degrees: a fine mesh gets as many candidates as its area and its edges call for, not
-    // fifteen per triangle.
     let normal = |k: usize| {
         let [a, b, c] = mesh.corners(k);
         (b - a).cross(&(c - a)).try_normalize(1e-18)
@@ -352,6 +349,10 @@ fn offset_centres(
             Point3::from((a.coords + b.coords + c.coords) / 3.0),
         ]
     };
+    // A triangle shorter than the spacing gives its corners and centre, each only if no
+    // earlier one lies in the same cell half the spacing wide with a normal within about 20
+    // degrees: a fine mesh gets as many candidates as its area and its edges call for, not
+    // three points at every depth for each triangle.
     let mut seen: std::collections::HashSet<[i64; 6]> = std::collections::HashSet::new();
     let mut kept = vec![[true; 4]; mesh.triangles.len()];
     for (k, keep) in kept.iter_mut().enumerate() {
@@ -1110,7 +1111,8 @@ mod tests {
         let depths = [0.0025, 0.005, 0.01];
         let a = offset_centres(&coarse, 0.01, &depths, 1).len();
         let b = offset_centres(&fine, 0.01, &depths, 1).len();
-        // Three corners at three depths for every small triangle would be fifteen times `a`.
+        // Every corner and centre of every small triangle, at each depth, would be about 70
+        // times `a`.
         assert!(
             b < 3 * a,
             "{b} candidates for the fine mesh, {a} for the coarse one"
