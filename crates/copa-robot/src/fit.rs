@@ -319,6 +319,7 @@ impl<T: Copy> Grid<T> {
 /// `depths` along the inward normal, kept when inside the mesh.
 fn offset_centres(
     mesh: &TriMesh,
+    solid: &Solid<'_>,
     spacing: f64,
     depths: &[f64],
     threads: usize,
@@ -331,7 +332,6 @@ fn offset_centres(
         })
         .sum();
     let inward = if volume >= 0.0 { -1.0 } else { 1.0 };
-    let solid = Solid::new(mesh);
     let longest = |k: usize| {
         let [a, b, c] = mesh.corners(k);
         (b - a).norm().max((c - b).norm()).max((a - c).norm())
@@ -450,7 +450,13 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
         .map(|f| f * tol)
         .filter(|&d| d < 0.5 * size)
         .collect();
-    let mut centres = offset_centres(mesh, (2.0 * tol).max(size / 150.0), &depths, threads);
+    let mut centres = offset_centres(
+        mesh,
+        &solid,
+        (2.0 * tol).max(size / 150.0),
+        &depths,
+        threads,
+    );
     centres.extend_from_slice(&interior);
     let candidates: Vec<Sphere> = par_map(&centres, threads, |&c| Sphere {
         center: c,
@@ -581,13 +587,13 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
         .filter_map(|(s, k)| k.then_some(s))
         .collect();
     let worst_excess = measure_excess_on(
-        mesh,
+        &solid,
         &spheres,
         settings.excess_spacing,
         settings.excess_samples,
         threads,
     );
-    let excess_bound = excess_bound(mesh, &spheres);
+    let excess_bound = excess_bound_in(&solid, &spheres);
     Ok(MeshFit {
         spheres,
         worst_excess,
@@ -601,7 +607,11 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
 /// centre outside at distance `d`, `radius + d`. The largest of these over all spheres.
 #[must_use]
 pub fn excess_bound(mesh: &TriMesh, spheres: &[Sphere]) -> f64 {
-    let solid = Solid::new(mesh);
+    excess_bound_in(&Solid::new(mesh), spheres)
+}
+
+/// [`excess_bound`] with the mesh's queries at hand.
+fn excess_bound_in(solid: &Solid<'_>, spheres: &[Sphere]) -> f64 {
     spheres
         .iter()
         .map(|s| {
@@ -623,12 +633,12 @@ pub fn excess_bound(mesh: &TriMesh, spheres: &[Sphere]) -> f64 {
 /// The samples are measured on every core.
 #[must_use]
 pub fn measure_excess(mesh: &TriMesh, spheres: &[Sphere], spacing: f64, min_samples: usize) -> f64 {
-    measure_excess_on(mesh, spheres, spacing, min_samples, 0)
+    measure_excess_on(&Solid::new(mesh), spheres, spacing, min_samples, 0)
 }
 
-/// [`measure_excess`] on `threads` threads (0: one per core).
+/// [`measure_excess`] on `threads` threads (0: one per core), with the mesh's queries at hand.
 fn measure_excess_on(
-    mesh: &TriMesh,
+    solid: &Solid<'_>,
     spheres: &[Sphere],
     spacing: f64,
     min_samples: usize,
@@ -656,7 +666,6 @@ fn measure_excess_on(
     for (i, s) in spheres.iter().enumerate() {
         grid.insert(&s.center, i as u32);
     }
-    let solid = Solid::new(mesh);
     let order: Vec<usize> = (0..spheres.len()).collect();
     // The worst excess so far, shared by the threads (the bits of a non-negative float order
     // as the float does).
@@ -1090,7 +1099,10 @@ mod tests {
         for set in [&fit.spheres, &spheres] {
             let plain = plain_excess(&mesh, set, 2e-3, 64);
             for threads in [1, 3] {
-                assert_eq!(measure_excess_on(&mesh, set, 2e-3, 64, threads), plain);
+                assert_eq!(
+                    measure_excess_on(&Solid::new(&mesh), set, 2e-3, 64, threads),
+                    plain
+                );
             }
         }
         assert!(plain_excess(&mesh, &spheres, 2e-3, 64) > fit.worst_excess + 1e-3);
@@ -1109,8 +1121,8 @@ mod tests {
         };
         assert!(fine.triangles.len() > 2000, "{}", fine.triangles.len());
         let depths = [0.0025, 0.005, 0.01];
-        let a = offset_centres(&coarse, 0.01, &depths, 1).len();
-        let b = offset_centres(&fine, 0.01, &depths, 1).len();
+        let a = offset_centres(&coarse, &Solid::new(&coarse), 0.01, &depths, 1).len();
+        let b = offset_centres(&fine, &Solid::new(&fine), 0.01, &depths, 1).len();
         // Every corner and centre of every small triangle, at each depth, would be about 70
         // times `a`.
         assert!(
