@@ -230,6 +230,9 @@ fn refine(mesh: &TriMesh, h: f64) -> (Vec<Point3<f64>>, Vec<[usize; 3]>) {
     (points, tris)
 }
 
+/// Marks an entry of a cover list that stands for a whole cell of interior points.
+const WHOLE_CELL: u32 = 1 << 31;
+
 /// A uniform grid of cells over a box, each listing the items whose anchor point falls in it, for
 /// "what lies near this sphere" queries.
 struct Grid<T = u32> {
@@ -254,22 +257,30 @@ impl<T: Copy> Grid<T> {
         (((x - self.lo[k]) / self.cell).floor().max(0.0) as usize).min(self.dims[k] - 1)
     }
 
-    fn insert(&mut self, p: &Point3<f64>, item: T) {
+    /// The index of the cell that holds `p` (a border cell for a point off the grid).
+    fn cell_of(&self, p: &Point3<f64>) -> usize {
         let (i, j, k) = (self.coord(p.x, 0), self.coord(p.y, 1), self.coord(p.z, 2));
-        self.cells[(i * self.dims[1] + j) * self.dims[2] + k].push(item);
+        (i * self.dims[1] + j) * self.dims[2] + k
+    }
+
+    fn insert(&mut self, p: &Point3<f64>, item: T) {
+        let c = self.cell_of(p);
+        self.cells[c].push(item);
     }
 
     /// Calls `f` with every item anchored within `reach` of `centre`, and some others from the
     /// cells that ball touches (cells wholly outside it are skipped). Items anchored off the
     /// grid sit in its border cells, which are never skipped.
     fn near(&self, centre: &Point3<f64>, reach: f64, mut f: impl FnMut(T)) {
-        self.cells_near(centre, reach, |items, _| items.iter().for_each(|&i| f(i)));
+        self.cells_near(centre, reach, |_, items, _| {
+            items.iter().for_each(|&i| f(i))
+        });
     }
 
-    /// Calls `f` with the items of every cell the ball touches (see [`Grid::near`]), and
-    /// whether the cell lies wholly inside the ball, so that every item anchored in it is within
-    /// `reach` of `centre` (never said of a border cell).
-    fn cells_near(&self, centre: &Point3<f64>, reach: f64, mut f: impl FnMut(&[T], bool)) {
+    /// Calls `f` with the index and the items of every cell the ball touches (see
+    /// [`Grid::near`]), and whether the cell lies wholly inside the ball, so that every item
+    /// anchored in it is within `reach` of `centre` (never said of a border cell).
+    fn cells_near(&self, centre: &Point3<f64>, reach: f64, mut f: impl FnMut(usize, &[T], bool)) {
         let lo = [0, 1, 2].map(|k| self.coord(centre[k] - reach, k));
         let hi = [0, 1, 2].map(|k| self.coord(centre[k] + reach, k));
         let border = |i: usize, k: usize| i == 0 || i + 1 == self.dims[k];
@@ -305,10 +316,8 @@ impl<T: Copy> Grid<T> {
                         && !border(i, 0)
                         && !border(j, 1)
                         && !border(k, 2);
-                    f(
-                        &self.cells[(i * self.dims[1] + j) * self.dims[2] + k],
-                        whole,
-                    );
+                    let c = (i * self.dims[1] + j) * self.dims[2] + k;
+                    f(c, &self.cells[c], whole);
                 }
             }
         }
@@ -481,7 +490,11 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
     let pad = Vector3::repeat(2.0 * h);
     let cell = (2.0 * tol).max(size / 60.0);
     let mut tri_grid = Grid::new(lo - pad, hi + pad, cell);
-    let mut point_grid = Grid::new(lo - pad, hi + pad, cell);
+    // Cells two interior spacings wide, so that a large sphere holds many of them whole; a
+    // border of empty cells (a border cell is never whole).
+    let point_cell = 2.0 * g;
+    let border = Vector3::repeat(point_cell);
+    let mut point_grid = Grid::new(lo - border, hi + border, point_cell);
     for (e, t) in tris.iter().enumerate() {
         let corners = [points[t[0]], points[t[1]], points[t[2]]];
         tri_grid.insert(&corners[0], (e as u32, corners));
@@ -489,16 +502,20 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
     for (k, p) in interior.iter().enumerate() {
         point_grid.insert(p, (n_tri + k) as u32);
     }
-    // The elements a sphere holds (in no particular order: the cover below treats them as sets).
-    let members_of = |s: &Sphere| -> Vec<u32> {
+    // The elements a sphere holds (in no particular order: the cover below treats them as sets);
+    // `compact` gives a cell of interior points wholly inside it as one entry (`WHOLE_CELL`
+    // and the cell's index).
+    let elements_of = |s: &Sphere, compact: bool| -> Vec<u32> {
         let mut list = Vec::new();
         tri_grid.near(&s.center, s.radius, |(e, corners)| {
             if corners.iter().all(|p| s.contains(p)) {
                 list.push(e);
             }
         });
-        point_grid.cells_near(&s.center, s.radius, |items, whole| {
-            if whole {
+        point_grid.cells_near(&s.center, s.radius, |c, items, whole| {
+            if whole && compact {
+                list.push(WHOLE_CELL | c as u32);
+            } else if whole {
                 list.extend_from_slice(items);
             } else {
                 list.extend(
@@ -510,24 +527,57 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
         });
         list
     };
-    let cover_lists: Vec<Vec<u32>> = par_map(&candidates, threads, members_of);
+    let members_of = |s: &Sphere| elements_of(s, false);
+    // The candidates' elements, with each cell of interior points wholly inside a sphere as
+    // one entry for the whole cell: the same sets, in far less memory where spheres are large
+    // against the grid (at the coarse level most candidates hold most interior points).
+    let cover_lists: Vec<Vec<u32>> = par_map(&candidates, threads, |s| elements_of(s, true));
+    let cells = &point_grid.cells;
+    let entry_size = |x: u32| {
+        if x & WHOLE_CELL == 0 {
+            1
+        } else {
+            cells[(x & !WHOLE_CELL) as usize].len()
+        }
+    };
 
     // Lazy greedy set cover: a candidate's gain only shrinks as elements get covered.
     let mut covered = vec![false; n_elem];
+    // How many interior points of each cell are still uncovered.
+    let mut open_in: Vec<u32> = cells.iter().map(|c| c.len() as u32).collect();
+    let cell_of_point: Vec<u32> = interior
+        .iter()
+        .map(|p| point_grid.cell_of(p) as u32)
+        .collect();
+    // Covers element `e`, counting an interior point off its cell's open points.
+    let cover = |e: u32, covered: &mut [bool], open_in: &mut [u32]| {
+        if !covered[e as usize] {
+            covered[e as usize] = true;
+            if let Some(&c) = cell_of_point.get((e as usize).wrapping_sub(n_tri)) {
+                open_in[c as usize] -= 1;
+            }
+        }
+    };
     let mut chosen: Vec<Sphere> = Vec::new();
     let mut heap: BinaryHeap<(usize, usize)> = cover_lists
         .iter()
         .enumerate()
-        .map(|(i, l)| (l.len(), i))
+        .map(|(i, l)| (l.iter().map(|&x| entry_size(x)).sum(), i))
         .collect();
     while let Some((gain, i)) = heap.pop() {
         if gain == 0 {
             break;
         }
-        let fresh = cover_lists[i]
+        let fresh: usize = cover_lists[i]
             .iter()
-            .filter(|&&e| !covered[e as usize])
-            .count();
+            .map(|&x| {
+                if x & WHOLE_CELL == 0 {
+                    usize::from(!covered[x as usize])
+                } else {
+                    open_in[(x & !WHOLE_CELL) as usize] as usize
+                }
+            })
+            .sum();
         if fresh == 0 {
             continue;
         }
@@ -535,8 +585,14 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
             heap.push((fresh, i));
             continue;
         }
-        for &e in &cover_lists[i] {
-            covered[e as usize] = true;
+        for &x in &cover_lists[i] {
+            if x & WHOLE_CELL == 0 {
+                cover(x, &mut covered, &mut open_in);
+            } else {
+                for &e in &cells[(x & !WHOLE_CELL) as usize] {
+                    cover(e, &mut covered, &mut open_in);
+                }
+            }
         }
         chosen.push(candidates[i]);
     }
@@ -1036,7 +1092,7 @@ mod tests {
             }));
             let reach = rng.random_range(0.0..0.12);
             let mut seen = vec![false; items.len()];
-            grid.cells_near(&c, reach, |cell, whole| {
+            grid.cells_near(&c, reach, |_, cell, whole| {
                 for &i in cell {
                     seen[i as usize] = true;
                     if whole {
