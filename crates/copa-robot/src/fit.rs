@@ -14,7 +14,12 @@
 //! candidates as its area and edges need, not three points at every depth for each triangle. A
 //! greedy set cover picks candidates by the number of still-uncovered small triangles and interior
 //! grid points (a spatial grid limits each candidate to the elements near it); whatever no
-//! candidate covers gets a small sphere of its own.
+//! candidate covers gets a small sphere of its own. Triangles no longer than a quarter of the
+//! spacing are not elements one by one: they are grouped into patches by the cell a quarter of
+//! the spacing wide that holds their centre and by their facing, and a patch is covered when all
+//! its corners lie in one sphere, so a finely cut mesh (a CAD export of hundreds of thousands of
+//! triangles) has as many elements as its area calls for. A candidate's list holds each cell of
+//! interior points that lies wholly inside it as one entry.
 //! Redundant spheres are then dropped. The union therefore contains every vertex and the whole
 //! surface of the mesh.
 //!
@@ -201,10 +206,20 @@ fn unit_sphere_points(n: usize) -> Vec<Vector3<f64>> {
 
 /// Cuts every triangle into `m^2` small ones with edges no longer than `h`; returns the points and
 /// the small triangles as point indices.
+#[cfg(test)]
 fn refine(mesh: &TriMesh, h: f64) -> (Vec<Point3<f64>>, Vec<[usize; 3]>) {
+    refine_where(mesh, h, |_| true)
+}
+
+/// [`refine`] of the triangles `k` for which `cut(k)` holds.
+fn refine_where(
+    mesh: &TriMesh,
+    h: f64,
+    cut: impl Fn(usize) -> bool,
+) -> (Vec<Point3<f64>>, Vec<[usize; 3]>) {
     let mut points = Vec::new();
     let mut tris = Vec::new();
-    for k in 0..mesh.triangles.len() {
+    for k in (0..mesh.triangles.len()).filter(|&k| cut(k)) {
         let [a, b, c] = mesh.corners(k);
         let longest = (b - a).norm().max((c - b).norm()).max((a - c).norm());
         // Bounded so that a huge triangle with a tiny spacing cannot exhaust memory.
@@ -232,6 +247,119 @@ fn refine(mesh: &TriMesh, h: f64) -> (Vec<Point3<f64>>, Vec<[usize; 3]>) {
 
 /// Marks an entry of a cover list that stands for a whole cell of interior points.
 const WHOLE_CELL: u32 = 1 << 31;
+
+/// The longest edge of triangle `k`.
+fn longest_edge(mesh: &TriMesh, k: usize) -> f64 {
+    let [a, b, c] = mesh.corners(k);
+    (b - a).norm().max((c - b).norm()).max((a - c).norm())
+}
+
+/// The unit normal of triangle `k` (`None` for a degenerate one).
+fn unit_normal(mesh: &TriMesh, k: usize) -> Option<Vector3<f64>> {
+    let [a, b, c] = mesh.corners(k);
+    (b - a).cross(&(c - a)).try_normalize(1e-18)
+}
+
+/// The cell `cell` wide that holds `p`, and the facing of unit normal `n` (about 20 degrees
+/// wide): the key by which points of a fine mesh are thinned and its triangles grouped.
+fn cell_and_facing(p: &Point3<f64>, n: &Vector3<f64>, cell: f64) -> [i64; 6] {
+    let c = p.coords.map(|x| (x / cell).floor() as i64);
+    let f = n.map(|x| (3.0 * x).round() as i64);
+    [c.x, c.y, c.z, f.x, f.y, f.z]
+}
+
+/// Triangles no longer than a cell, grouped by the cell that holds their centre and by their
+/// facing (see [`cell_and_facing`]). A patch is covered when all its corners lie in one sphere,
+/// and then, a sphere being convex, so do all its triangles: a finely cut mesh has as many
+/// patches as its area calls for, where each of its triangles would be an element of its own.
+struct Patches {
+    /// The mean of each patch's corners (inside their convex hull, so inside any sphere that
+    /// holds them all).
+    centre: Vec<Point3<f64>>,
+    /// The largest distance from the centre to a corner.
+    radius: Vec<f64>,
+    /// Patch `i`'s corners are `corners[start[i]..start[i + 1]]`, each once.
+    start: Vec<usize>,
+    corners: Vec<Point3<f64>>,
+}
+
+impl Patches {
+    /// The patches of the triangles `k` of `mesh` for which `member(k)` holds, in the order
+    /// of their first triangles.
+    fn new(mesh: &TriMesh, cell: f64, member: impl Fn(usize) -> bool) -> Self {
+        let mut index: std::collections::HashMap<[i64; 6], usize> =
+            std::collections::HashMap::new();
+        let mut groups: Vec<Vec<Point3<f64>>> = Vec::new();
+        for k in (0..mesh.triangles.len()).filter(|&k| member(k)) {
+            let Some(n) = unit_normal(mesh, k) else {
+                continue;
+            };
+            let [a, b, c] = mesh.corners(k);
+            let mid = Point3::from((a.coords + b.coords + c.coords) / 3.0);
+            let next = groups.len();
+            let g = *index.entry(cell_and_facing(&mid, &n, cell)).or_insert(next);
+            if g == next {
+                groups.push(Vec::new());
+            }
+            groups[g].extend([a, b, c]);
+        }
+        let mut out = Self {
+            centre: Vec::with_capacity(groups.len()),
+            radius: Vec::with_capacity(groups.len()),
+            start: vec![0],
+            corners: Vec::new(),
+        };
+        for mut g in groups {
+            g.sort_by(|p, q| {
+                (p.x.to_bits(), p.y.to_bits(), p.z.to_bits()).cmp(&(
+                    q.x.to_bits(),
+                    q.y.to_bits(),
+                    q.z.to_bits(),
+                ))
+            });
+            g.dedup();
+            let centre =
+                Point3::from(g.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / g.len() as f64);
+            let radius = g.iter().map(|p| (p - centre).norm()).fold(0.0, f64::max);
+            out.centre.push(centre);
+            out.radius.push(radius);
+            out.corners.extend_from_slice(&g);
+            out.start.push(out.corners.len());
+        }
+        out
+    }
+
+    fn len(&self) -> usize {
+        self.centre.len()
+    }
+
+    fn corners(&self, i: usize) -> &[Point3<f64>] {
+        &self.corners[self.start[i]..self.start[i + 1]]
+    }
+
+    /// Whether every corner of patch `i` lies in `s` (the answer of testing each one; the
+    /// patch's bounding ball, with room for rounding, settles most at once).
+    fn inside(&self, i: usize, s: &Sphere) -> bool {
+        let d = (s.center - self.centre[i]).norm();
+        let rho = self.radius[i] * (1.0 + 1e-9) + 1e-12;
+        if d - rho > s.radius * (1.0 + 1e-9) + 1e-12 {
+            return false;
+        }
+        if d + rho <= s.radius * (1.0 - 1e-9) {
+            return true;
+        }
+        self.corners(i).iter().all(|p| s.contains(p))
+    }
+}
+
+/// The surface elements of `mesh` for spacing `h`: triangles no longer than a quarter of it in
+/// patches, the others cut into small triangles (their points, and the triangles as indices).
+fn surface_elements(mesh: &TriMesh, h: f64) -> (Vec<Point3<f64>>, Vec<[usize; 3]>, Patches) {
+    let cell = 0.25 * h;
+    let patched = |k: usize| longest_edge(mesh, k) <= cell && unit_normal(mesh, k).is_some();
+    let (points, tris) = refine_where(mesh, h, |k| !patched(k));
+    (points, tris, Patches::new(mesh, cell, patched))
+}
 
 /// A uniform grid of cells over a box, each listing the items whose anchor point falls in it, for
 /// "what lies near this sphere" queries.
@@ -341,14 +469,8 @@ fn offset_centres(
         })
         .sum();
     let inward = if volume >= 0.0 { -1.0 } else { 1.0 };
-    let longest = |k: usize| {
-        let [a, b, c] = mesh.corners(k);
-        (b - a).norm().max((c - b).norm()).max((a - c).norm())
-    };
-    let normal = |k: usize| {
-        let [a, b, c] = mesh.corners(k);
-        (b - a).cross(&(c - a)).try_normalize(1e-18)
-    };
+    let longest = |k: usize| longest_edge(mesh, k);
+    let normal = |k: usize| unit_normal(mesh, k);
     let small_points = |k: usize| {
         let [a, b, c] = mesh.corners(k);
         [
@@ -369,9 +491,7 @@ fn offset_centres(
             continue;
         };
         for (slot, p) in keep.iter_mut().zip(small_points(k)) {
-            let cell = p.coords.map(|x| (x / (0.5 * spacing)).floor() as i64);
-            let facing = n.map(|x| (3.0 * x).round() as i64);
-            *slot = seen.insert([cell.x, cell.y, cell.z, facing.x, facing.y, facing.z]);
+            *slot = seen.insert(cell_and_facing(&p, &n, 0.5 * spacing));
         }
     }
     let triangles: Vec<usize> = (0..mesh.triangles.len()).collect();
@@ -429,7 +549,7 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
     let extent = hi - lo;
     let size = extent.max();
     let h = settings.spacing.unwrap_or(tol).max(size / 300.0);
-    let (points, tris) = refine(mesh, h);
+    let (points, tris, patches) = surface_elements(mesh, h);
 
     // Interior grid: candidate centres, and points the spheres must cover too.
     // The grid follows the mesh's size, not the tolerance: thin parts still get candidates.
@@ -472,35 +592,51 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
         radius: solid.distance(&c) + tol,
     });
 
-    // Elements to cover: small triangles, then interior points (as one-point elements), anchored
-    // in a grid by their first corner.
+    // Elements to cover: small triangles, patches, then interior points (as one-point
+    // elements); a triangle is anchored in a grid by its first corner, a patch by its centre.
     let n_tri = tris.len();
-    let n_elem = n_tri + interior.len();
-    let element_points = |e: usize| -> [Point3<f64>; 3] {
+    let n_patch_end = n_tri + patches.len();
+    let n_elem = n_patch_end + interior.len();
+    // An element's points, and the centre of the sphere through them that stands in when no
+    // candidate holds it.
+    let element_points = |e: usize| -> (Vec<Point3<f64>>, Point3<f64>) {
         if e < n_tri {
             let t = tris[e];
-            [points[t[0]], points[t[1]], points[t[2]]]
+            let pts = [points[t[0]], points[t[1]], points[t[2]]];
+            let c = Point3::from((pts[0].coords + pts[1].coords + pts[2].coords) / 3.0);
+            (pts.to_vec(), c)
+        } else if e < n_patch_end {
+            let i = e - n_tri;
+            (patches.corners(i).to_vec(), patches.centre[i])
         } else {
-            let p = interior[e - n_tri];
-            [p, p, p]
+            let p = interior[e - n_patch_end];
+            (
+                vec![p],
+                Point3::from((p.coords + p.coords + p.coords) / 3.0),
+            )
         }
     };
-    // The triangles (with their corners, at hand in the cell) and the points in grids of their
-    // own: a point's cell wholly inside a sphere puts the point inside it without a test.
+    // The triangles (with their corners, at hand in the cell), the patches and the points in
+    // grids of their own: a point's cell wholly inside a sphere puts the point inside it
+    // without a test.
     let pad = Vector3::repeat(2.0 * h);
     let cell = (2.0 * tol).max(size / 60.0);
     let mut tri_grid = Grid::new(lo - pad, hi + pad, cell);
-    // Cells two interior spacings wide, so that a large sphere holds many of them whole; a
-    // border of empty cells (a border cell is never whole).
-    let point_cell = 2.0 * g;
+    let mut patch_grid = Grid::new(lo - pad, hi + pad, cell);
+    // Cells at most two interior spacings wide, so that a large sphere holds many of them
+    // whole; a border of empty cells (a border cell is never whole).
+    let point_cell = (2.0 * g).min(cell);
     let border = Vector3::repeat(point_cell);
     let mut point_grid = Grid::new(lo - border, hi + border, point_cell);
     for (e, t) in tris.iter().enumerate() {
         let corners = [points[t[0]], points[t[1]], points[t[2]]];
         tri_grid.insert(&corners[0], (e as u32, corners));
     }
+    for (i, c) in patches.centre.iter().enumerate() {
+        patch_grid.insert(c, i as u32);
+    }
     for (k, p) in interior.iter().enumerate() {
-        point_grid.insert(p, (n_tri + k) as u32);
+        point_grid.insert(p, (n_patch_end + k) as u32);
     }
     // The elements a sphere holds (in no particular order: the cover below treats them as sets);
     // `compact` gives a cell of interior points wholly inside it as one entry (`WHOLE_CELL`
@@ -512,6 +648,11 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
                 list.push(e);
             }
         });
+        patch_grid.near(&s.center, s.radius, |i| {
+            if patches.inside(i as usize, s) {
+                list.push(n_tri as u32 + i);
+            }
+        });
         point_grid.cells_near(&s.center, s.radius, |c, items, whole| {
             if whole && compact {
                 list.push(WHOLE_CELL | c as u32);
@@ -521,7 +662,7 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
                 list.extend(
                     items
                         .iter()
-                        .filter(|&&e| s.contains(&interior[e as usize - n_tri])),
+                        .filter(|&&e| s.contains(&interior[e as usize - n_patch_end])),
                 );
             }
         });
@@ -553,7 +694,7 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
     let cover = |e: u32, covered: &mut [bool], open_in: &mut [u32]| {
         if !covered[e as usize] {
             covered[e as usize] = true;
-            if let Some(&c) = cell_of_point.get((e as usize).wrapping_sub(n_tri)) {
+            if let Some(&c) = cell_of_point.get((e as usize).wrapping_sub(n_patch_end)) {
                 open_in[c as usize] -= 1;
             }
         }
@@ -603,8 +744,7 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
         if covered[e] {
             continue;
         }
-        let pts = element_points(e);
-        let center = Point3::from((pts[0].coords + pts[1].coords + pts[2].coords) / 3.0);
+        let (pts, center) = element_points(e);
         let radius = pts.iter().map(|p| (p - center).norm()).fold(0.0, f64::max);
         let s = Sphere {
             center,
@@ -617,7 +757,6 @@ pub fn fit_mesh(mesh: &TriMesh, settings: &FitSettings) -> Result<MeshFit> {
         covered[e] = true;
         chosen.push(s);
     }
-
     // Drop spheres whose every element another chosen sphere also covers, smallest first.
     let mut order: Vec<usize> = (0..chosen.len()).collect();
     order.sort_by(|&a, &b| chosen[a].radius.total_cmp(&chosen[b].radius));
@@ -1162,6 +1301,121 @@ mod tests {
             }
         }
         assert!(plain_excess(&mesh, &spheres, 2e-3, 64) > fit.worst_excess + 1e-3);
+    }
+
+    /// A box cut into triangles no longer than `h`.
+    fn cut_box(half: Vector3<f64>, h: f64) -> TriMesh {
+        let (vertices, tris) = refine(&TriMesh::cuboid(&half), h);
+        TriMesh {
+            vertices,
+            triangles: tris
+                .iter()
+                .map(|t| t.map(|i| u32::try_from(i).expect("few points")))
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn a_patch_holds_its_triangles_and_is_inside_a_sphere_exactly_when_its_corners_are() {
+        let mesh = cut_box(Vector3::new(0.02, 0.015, 0.01), 0.001);
+        let cell = 0.002;
+        let patches = Patches::new(&mesh, cell, |_| true);
+        // About one patch per cell of each face, not one per triangle.
+        assert!(
+            patches.len() * 10 < mesh.triangles.len(),
+            "{} patches of {} triangles",
+            patches.len(),
+            mesh.triangles.len()
+        );
+        // Every corner of every triangle is a corner of some patch, each patch's corners lie
+        // within its radius of its centre, and no patch spans much more than a cell.
+        let mut all: Vec<[u64; 3]> = patches
+            .corners
+            .iter()
+            .map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
+            .collect();
+        all.sort_unstable();
+        for k in 0..mesh.triangles.len() {
+            for p in mesh.corners(k) {
+                let key = [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
+                assert!(all.binary_search(&key).is_ok(), "corner {p} in no patch");
+            }
+        }
+        for i in 0..patches.len() {
+            for p in patches.corners(i) {
+                assert!((p - patches.centre[i]).norm() <= patches.radius[i] * (1.0 + 1e-12));
+            }
+            assert!(
+                patches.radius[i] < 2.0 * cell,
+                "patch {i}: {}",
+                patches.radius[i]
+            );
+        }
+        // The quick tests on the patch's ball give the answer of testing every corner, also for
+        // spheres whose surface passes through the patch.
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(11);
+        let (mut yes, mut no) = (0, 0);
+        for _ in 0..20_000 {
+            let i = rng.random_range(0..patches.len());
+            let centre = patches.centre[i] + Vector3::from_fn(|_, _| rng.random_range(-0.01..0.01));
+            let far = patches
+                .corners(i)
+                .iter()
+                .map(|p| (p - centre).norm())
+                .fold(0.0, f64::max);
+            let s = Sphere {
+                center: centre,
+                radius: far * rng.random_range(0.9..1.1),
+            };
+            let every = patches.corners(i).iter().all(|p| s.contains(p));
+            assert_eq!(patches.inside(i, &s), every, "patch {i}, sphere {s:?}");
+            if every {
+                yes += 1;
+            } else {
+                no += 1;
+            }
+        }
+        assert!(yes > 1000 && no > 1000, "{yes} inside, {no} not");
+    }
+
+    #[test]
+    fn a_mesh_cut_finer_than_the_spacing_is_covered_in_patches_by_spheres_like_a_coarse_ones() {
+        let half = Vector3::new(0.04, 0.025, 0.02);
+        let coarse = TriMesh::cuboid(&half);
+        let fine = cut_box(half, 0.001);
+        assert!(fine.triangles.len() > 20_000, "{}", fine.triangles.len());
+        let settings = FitSettings {
+            excess_spacing: 2e-3,
+            ..FitSettings::default()
+        };
+        // Every triangle of the fine mesh is shorter than a quarter of the spacing: all of them
+        // are in patches, about one for each cell of a face a quarter of the spacing wide.
+        let (_, tris, patches) = surface_elements(&fine, settings.tolerance);
+        let cells = 2.0 * (8.0 * 5.0 + 8.0 * 4.0 + 5.0 * 4.0) / (0.125f64 * 0.125);
+        assert!(tris.is_empty(), "{} triangles cut", tris.len());
+        assert!(
+            (patches.len() as f64) < 1.5 * cells,
+            "{} patches for {cells} cells",
+            patches.len()
+        );
+        let (fit_a, fit_b) = (
+            fit_mesh(&coarse, &settings).expect("fit"),
+            fit_mesh(&fine, &settings).expect("fit"),
+        );
+        assert!(
+            fit_b.spheres.len() * 100 <= fit_a.spheres.len() * 115,
+            "{} spheres for the fine mesh, {} for the coarse one",
+            fit_b.spheres.len(),
+            fit_a.spheres.len()
+        );
+        assert!(fit_b.excess_bound <= settings.tolerance + 1e-9);
+        for v in &fine.vertices {
+            assert!(
+                fit_b.spheres.iter().any(|s| s.contains(v)),
+                "vertex {v} outside"
+            );
+        }
+        assert_eq!(surface_points_outside(&fine, &fit_b.spheres, 2, 5), 0);
     }
 
     #[test]
