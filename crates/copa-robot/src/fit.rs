@@ -1315,6 +1315,29 @@ mod tests {
         }
     }
 
+    /// Fits `coarse` and `fine` (the same shape cut finer): at most 15% more spheres for the
+    /// fine one, within the tolerance, and every vertex of it covered; the fine fit.
+    fn fits_like(coarse: &TriMesh, fine: &TriMesh, settings: &FitSettings) -> MeshFit {
+        let (fit_a, fit_b) = (
+            fit_mesh(coarse, settings).expect("fit"),
+            fit_mesh(fine, settings).expect("fit"),
+        );
+        assert!(
+            fit_b.spheres.len() * 100 <= fit_a.spheres.len() * 115,
+            "{} spheres for the fine mesh, {} for the coarse one",
+            fit_b.spheres.len(),
+            fit_a.spheres.len()
+        );
+        assert!(fit_b.excess_bound <= settings.tolerance + 1e-9);
+        for v in &fine.vertices {
+            assert!(
+                fit_b.spheres.iter().any(|s| s.contains(v)),
+                "vertex {v} outside"
+            );
+        }
+        fit_b
+    }
+
     #[test]
     fn a_patch_holds_its_triangles_and_is_inside_a_sphere_exactly_when_its_corners_are() {
         let mesh = cut_box(Vector3::new(0.02, 0.015, 0.01), 0.001);
@@ -1398,37 +1421,15 @@ mod tests {
             "{} patches for {cells} cells",
             patches.len()
         );
-        let (fit_a, fit_b) = (
-            fit_mesh(&coarse, &settings).expect("fit"),
-            fit_mesh(&fine, &settings).expect("fit"),
-        );
-        assert!(
-            fit_b.spheres.len() * 100 <= fit_a.spheres.len() * 115,
-            "{} spheres for the fine mesh, {} for the coarse one",
-            fit_b.spheres.len(),
-            fit_a.spheres.len()
-        );
-        assert!(fit_b.excess_bound <= settings.tolerance + 1e-9);
-        for v in &fine.vertices {
-            assert!(
-                fit_b.spheres.iter().any(|s| s.contains(v)),
-                "vertex {v} outside"
-            );
-        }
+        let fit_b = fits_like(&coarse, &fine, &settings);
         assert_eq!(surface_points_outside(&fine, &fit_b.spheres, 2, 5), 0);
     }
 
     #[test]
     fn a_finely_cut_mesh_gets_candidates_by_its_area_and_spheres_like_a_coarse_one() {
-        let coarse = TriMesh::cuboid(&Vector3::new(0.05, 0.03, 0.02));
-        let (vertices, tris) = refine(&coarse, 0.003);
-        let fine = TriMesh {
-            vertices,
-            triangles: tris
-                .iter()
-                .map(|t| t.map(|i| u32::try_from(i).expect("few points")))
-                .collect(),
-        };
+        let half = Vector3::new(0.05, 0.03, 0.02);
+        let coarse = TriMesh::cuboid(&half);
+        let fine = cut_box(half, 0.003);
         assert!(fine.triangles.len() > 2000, "{}", fine.triangles.len());
         let depths = [0.0025, 0.005, 0.01];
         let a = offset_centres(&coarse, &Solid::new(&coarse), 0.01, &depths, 1).len();
@@ -1443,23 +1444,7 @@ mod tests {
             excess_spacing: 2e-3,
             ..FitSettings::default()
         };
-        let (fit_a, fit_b) = (
-            fit_mesh(&coarse, &settings).expect("fit"),
-            fit_mesh(&fine, &settings).expect("fit"),
-        );
-        assert!(
-            fit_b.spheres.len() * 100 <= fit_a.spheres.len() * 115,
-            "{} spheres for the fine mesh, {} for the coarse one",
-            fit_b.spheres.len(),
-            fit_a.spheres.len()
-        );
-        assert!(fit_b.excess_bound <= settings.tolerance + 1e-9);
-        for v in &fine.vertices {
-            assert!(
-                fit_b.spheres.iter().any(|s| s.contains(v)),
-                "vertex {v} outside"
-            );
-        }
+        fits_like(&coarse, &fine, &settings);
     }
 
     #[test]
