@@ -234,11 +234,15 @@ enum Part {
     Pair(usize),
 }
 
-/// Fractions of a motion where earlier motions collided and the parts that did, the latest (or
-/// the latest to collide again) first.
+/// Where a link was found in collision: one of its groups of fine spheres and a shape
+/// (hierarchy-order index) that one of them touched, without growth.
+type Witness = Option<(u32, u32)>;
+
+/// Fractions of a motion where earlier motions collided, the parts that did and, for a link,
+/// where ([`Witness`]), the latest (or the latest to collide again) first.
 #[derive(Debug, Clone, Copy)]
 struct Hints {
-    at: [(f64, Part); HINTS],
+    at: [(f64, Part, Witness); HINTS],
     n: usize,
     /// The [`Checker`] geometry the places were found with.
     geometry: u64,
@@ -247,7 +251,7 @@ struct Hints {
 impl Default for Hints {
     fn default() -> Self {
         Self {
-            at: [(0.0, Part::Link(0)); HINTS],
+            at: [(0.0, Part::Link(0), None); HINTS],
             n: 0,
             geometry: 0,
         }
@@ -255,17 +259,17 @@ impl Default for Hints {
 }
 
 impl Hints {
-    /// Puts `(t, part)` first (moving it there when it is held already).
-    fn note(&mut self, t: f64, part: Part) {
+    /// Puts `(t, part, witness)` first (moving it there when `(t, part)` is held already).
+    fn note(&mut self, t: f64, part: Part, witness: Witness) {
         let k = self.at[..self.n]
             .iter()
-            .position(|&(x, p)| x == t && p == part)
+            .position(|&(x, p, _)| x == t && p == part)
             .unwrap_or_else(|| {
                 self.n = (self.n + 1).min(HINTS);
                 self.n - 1
             });
         self.at.copy_within(..k, 1);
-        self.at[0] = (t, part);
+        self.at[0] = (t, part, witness);
     }
 }
 
@@ -1810,8 +1814,9 @@ impl Checker {
     /// (the halving proves `b` free with the rest of the motion), and first tests, at the
     /// fractions of the motion where the last [`HINTS`] motions refused with these buffers had a
     /// configuration in collision, the part (a link against the world, or a self pair) that
-    /// collided there (motions tried one after another often collide at the same place; a
-    /// motion with a configuration in collision is never accepted). On the MotionBenchMaker
+    /// collided there, a link's group of spheres and shape that touched first (motions tried one
+    /// after another often collide at the same place; a motion with a configuration in
+    /// collision is never accepted). On the MotionBenchMaker
     /// Panda problems four places saved the most (two and six less, eight lesser still).
     #[must_use]
     pub(crate) fn motion_valid_hinted(
@@ -1889,13 +1894,13 @@ impl Checker {
         // Where the last refused motions collided, the part that collided there, without
         // growth: a configuration of the motion in collision refuses it (no proof covers one).
         for k in 0..refused_at.n {
-            let (t, part) = refused_at.at[k];
+            let (t, part, witness) = refused_at.at[k];
             if !(hinted && t > 0.0 && t < 1.0) {
                 continue;
             }
             lerp(q, t);
-            if self.poses_in(q, chain, poses, |p| self.part_hits(p, part)) {
-                refused_at.note(t, part);
+            if self.poses_in(q, chain, poses, |p| self.hint_hits(p, part, witness)) {
+                refused_at.note(t, part, witness);
                 *hint_refusals += 1;
                 return false;
             }
@@ -1994,8 +1999,8 @@ impl Checker {
                     })
                 };
                 match outcome {
-                    Err(part) => {
-                        refused_at.note(tm, part);
+                    Err((part, witness)) => {
+                        refused_at.note(tm, part, witness);
                         return false;
                     }
                     Ok(left) if left.links == 0 && left.pairs == 0 => {}
@@ -2120,7 +2125,7 @@ impl Checker {
         on: Parts,
         near: &[Near],
         fresh: &mut [Near],
-    ) -> std::result::Result<Parts, Part> {
+    ) -> std::result::Result<Parts, (Part, Witness)> {
         let tight_ok = pads.tail.len() == self.axes.len() * self.robot.links.len();
         let coarse_above = COARSE_ABOVE;
         let ax = std::cell::OnceCell::new();
@@ -2169,7 +2174,7 @@ impl Checker {
                     .link_world_upto(i, pose, 0.0, || 0.0, f32::INFINITY, among, None)
                     .is_some()
                 {
-                    return Err(Part::Link(i));
+                    return Err((Part::Link(i), self.witness(i, pose, among)));
                 }
                 left.links |= 1 << i;
             }
@@ -2210,12 +2215,62 @@ impl Checker {
             };
             if hit {
                 if self.links_touch(i, j, poses, 0.0) {
-                    return Err(Part::Pair(k));
+                    return Err((Part::Pair(k), None));
                 }
                 left.pairs |= 1 << k;
             }
         }
         Ok(left)
+    }
+
+    /// Whether a remembered collision is found again at chain-link poses `poses`: the answer of
+    /// [`Checker::part_hits`], found sooner for a link whose [`Witness`] still holds (that
+    /// group's fine spheres touching that shape is a contact; only when they do not is the
+    /// link tested whole).
+    #[inline]
+    fn hint_hits(&self, poses: &[Pose32], part: Part, witness: Witness) -> bool {
+        match (part, witness) {
+            (Part::Link(i), Some((k, o))) => {
+                let l = &self.robot.links[i];
+                l.clusters.get(k as usize).is_some_and(|c| {
+                    self.fine_hit(l, c, &poses[l.chain_link], 0.0, &[o])
+                        .is_some()
+                }) || self.part_hits(poses, part)
+            }
+            _ => self.part_hits(poses, part),
+        }
+    }
+
+    /// Where link `i`, at chain-link pose `pose` and without growth, touches a shape: the
+    /// first group of fine spheres, in order, with a sphere that touches one of the shapes its
+    /// bound touches (among `among` when given, else the whole world, both without the shapes
+    /// the link may touch), and that shape; `None` when it touches nothing (or too many shapes
+    /// to list).
+    fn witness(&self, i: usize, pose: &Pose32, among: Option<&[u32]>) -> Witness {
+        let l = &self.robot.links[i];
+        let skip = &self.link_skip[i];
+        let skip_fn = |o: u32| !skip.is_empty() && skip.binary_search(&o).is_ok();
+        let mut cands = [0u32; NEAR];
+        let bc = place(pose, &l.bound);
+        let n = match among {
+            Some(list) => self.world.filter(list, bc, l.bound[3], &mut cands),
+            None => self.world.collect(bc, l.bound[3], skip_fn, &mut cands),
+        };
+        if n > NEAR {
+            return None;
+        }
+        let mut sub = [0u32; NEAR];
+        for (k, c) in l.clusters.iter().enumerate() {
+            let m = self
+                .world
+                .filter(&cands[..n], place(pose, &c.bound), c.bound[3], &mut sub);
+            for &o in &sub[..m] {
+                if self.fine_hit(l, c, pose, 0.0, &[o]).is_some() {
+                    return Some((k as u32, o));
+                }
+            }
+        }
+        None
     }
 
     /// Whether `part` is in collision (ungrown) at chain-link poses `poses`: the test
@@ -2848,6 +2903,40 @@ mod tests {
             let want = b.motion_valid_hinted(&p, &q, 32.0, &mut CheckScratch::default());
             assert_eq!(b.motion_valid_hinted(&p, &q, 32.0, &mut scratch), want);
         }
+    }
+
+    #[test]
+    fn a_link_in_collision_has_a_witness_that_touches_and_a_free_one_has_none() {
+        let c = Checker::new(cluttered(), RobotCollision::panda().expect("panda"));
+        let chain = c.robot.chain().clone();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+        let (mut hits, mut misses) = (0, 0);
+        for _ in 0..3000 {
+            let q: Vec<f64> = chain.random_configuration(&mut rng);
+            c.with_poses(&q, |poses| {
+                for (i, l) in c.robot.links.iter().enumerate() {
+                    let pose = &poses[l.chain_link];
+                    let hit = c.link_world(i, pose, 0.0).is_some();
+                    let w = c.witness(i, pose, None);
+                    assert_eq!(w.is_some(), hit, "link {i} at {q:?}");
+                    // Any witness, stale or not: the answer is the link's own test.
+                    for stale in [(0, 0), (1, 3), (5, 1)] {
+                        assert_eq!(c.hint_hits(poses, Part::Link(i), Some(stale)), hit);
+                    }
+                    let Some((k, o)) = w else {
+                        misses += 1;
+                        continue;
+                    };
+                    hits += 1;
+                    // The witness's group touches its shape, and the shape may be touched.
+                    let group = &l.clusters[k as usize];
+                    assert!(c.fine_hit(l, group, pose, 0.0, &[o]).is_some());
+                    assert!(c.link_skip[i].binary_search(&c.world.object_of(o)).is_err());
+                    assert!(c.hint_hits(poses, Part::Link(i), w));
+                }
+            });
+        }
+        assert!(hits > 200 && misses > 200, "{hits} {misses}");
     }
 
     #[test]
