@@ -234,8 +234,8 @@ enum Part {
     Pair(usize),
 }
 
-/// Where a link was found in collision: one of its groups of fine spheres and a shape
-/// (hierarchy-order index) that one of them touched, without growth.
+/// Where a link was found in collision: one of its fine spheres (an index into its list) and a
+/// shape (hierarchy-order index) that it touched, without growth.
 type Witness = Option<(u32, u32)>;
 
 /// Fractions of a motion where earlier motions collided, the parts that did and, for a link,
@@ -942,11 +942,26 @@ impl Checker {
         poses: &mut Vec<Pose32>,
         f: impl FnOnce(&[Pose32]) -> R,
     ) -> R {
+        self.poses_upto(q, usize::MAX, chain, poses, f)
+    }
+
+    /// [`Checker::poses_in`] that may stop after the first `upto` chain links (`f` then gets
+    /// only those).
+    #[inline]
+    fn poses_upto<R>(
+        &self,
+        q: &[f64],
+        upto: usize,
+        chain: &mut Vec<IsometryMatrix3<f64>>,
+        poses: &mut Vec<Pose32>,
+        f: impl FnOnce(&[Pose32]) -> R,
+    ) -> R {
         let n = self.robot.chain().link_names().len();
         if let Some(kin) = self.kin.as_ref().filter(|_| q.len() == self.dof()) {
             if poses.len() < n {
                 poses.resize(n, Pose32::IDENTITY);
             }
+            let n = n.min(upto);
             kin.poses(q, &mut poses[..n]);
             return f(&poses[..n]);
         }
@@ -1899,7 +1914,15 @@ impl Checker {
                 continue;
             }
             lerp(q, t);
-            if self.poses_in(q, chain, poses, |p| self.hint_hits(p, part, witness)) {
+            let upto = match part {
+                Part::Link(i) => self.robot.links[i].chain_link,
+                Part::Pair(k) => {
+                    let (i, j) = self.self_pairs[k];
+                    let l = &self.robot.links;
+                    l[i as usize].chain_link.max(l[j as usize].chain_link)
+                }
+            } + 1;
+            if self.poses_upto(q, upto, chain, poses, |p| self.hint_hits(p, part, witness)) {
                 refused_at.note(t, part, witness);
                 *hint_refusals += 1;
                 return false;
@@ -2225,15 +2248,16 @@ impl Checker {
 
     /// Whether a remembered collision is found again at chain-link poses `poses`: the answer of
     /// [`Checker::part_hits`], found sooner for a link whose [`Witness`] still holds (that
-    /// group's fine spheres touching that shape is a contact; only when they do not is the
-    /// link tested whole).
+    /// sphere touching that shape is a contact; only when it does not is the link tested
+    /// whole).
     #[inline]
     fn hint_hits(&self, poses: &[Pose32], part: Part, witness: Witness) -> bool {
         match (part, witness) {
             (Part::Link(i), Some((k, o))) => {
                 let l = &self.robot.links[i];
-                l.clusters.get(k as usize).is_some_and(|c| {
-                    self.fine_hit(l, c, &poses[l.chain_link], 0.0, &[o])
+                l.fine.get(k as usize).is_some_and(|s| {
+                    self.world
+                        .hit_among(&[o], place(&poses[l.chain_link], s), s[3])
                         .is_some()
                 }) || self.part_hits(poses, part)
             }
@@ -2242,10 +2266,10 @@ impl Checker {
     }
 
     /// Where link `i`, at chain-link pose `pose` and without growth, touches a shape: the
-    /// first group of fine spheres, in order, with a sphere that touches one of the shapes its
-    /// bound touches (among `among` when given, else the whole world, both without the shapes
-    /// the link may touch), and that shape; `None` when it touches nothing (or too many shapes
-    /// to list).
+    /// first fine sphere, group by group, that touches one of the shapes its group's bound
+    /// touches (among `among` when given, else the whole world, both without the shapes the
+    /// link may touch), and that shape; `None` when it touches nothing (or too many shapes to
+    /// list).
     fn witness(&self, i: usize, pose: &Pose32, among: Option<&[u32]>) -> Witness {
         let l = &self.robot.links[i];
         let skip = &self.link_skip[i];
@@ -2260,13 +2284,17 @@ impl Checker {
             return None;
         }
         let mut sub = [0u32; NEAR];
-        for (k, c) in l.clusters.iter().enumerate() {
+        for c in &l.clusters {
             let m = self
                 .world
                 .filter(&cands[..n], place(pose, &c.bound), c.bound[3], &mut sub);
-            for &o in &sub[..m] {
-                if self.fine_hit(l, c, pose, 0.0, &[o]).is_some() {
-                    return Some((k as u32, o));
+            for k in c.start..c.end {
+                let s = &l.fine[k as usize];
+                if let Some(&o) = sub[..m]
+                    .iter()
+                    .find(|&&o| self.world.hit_among(&[o], place(pose, s), s[3]).is_some())
+                {
+                    return Some((k, o));
                 }
             }
         }
@@ -2920,7 +2948,7 @@ mod tests {
                     let w = c.witness(i, pose, None);
                     assert_eq!(w.is_some(), hit, "link {i} at {q:?}");
                     // Any witness, stale or not: the answer is the link's own test.
-                    for stale in [(0, 0), (1, 3), (5, 1)] {
+                    for stale in [(0, 0), (1, 3), (5, 1), (100_000, 0)] {
                         assert_eq!(c.hint_hits(poses, Part::Link(i), Some(stale)), hit);
                     }
                     let Some((k, o)) = w else {
@@ -2928,9 +2956,9 @@ mod tests {
                         continue;
                     };
                     hits += 1;
-                    // The witness's group touches its shape, and the shape may be touched.
-                    let group = &l.clusters[k as usize];
-                    assert!(c.fine_hit(l, group, pose, 0.0, &[o]).is_some());
+                    // The witness's sphere touches its shape, and the shape may be touched.
+                    let s = &l.fine[k as usize];
+                    assert!(c.world.hit_among(&[o], place(pose, s), s[3]).is_some());
                     assert!(c.link_skip[i].binary_search(&c.world.object_of(o)).is_err());
                     assert!(c.hint_hits(poses, Part::Link(i), w));
                 }

@@ -221,19 +221,23 @@ impl Kin {
         self.steps.len() + 1
     }
 
-    /// The pose of every chain link at `q` (which must have the chain's length) into `out`
-    /// (at least [`Kin::links`] long).
+    /// The poses of the chain links at `q` (which must have the chain's length) into `out`,
+    /// base first: of the first `out.len()` links (every one when `out` is at least
+    /// [`Kin::links`] long).
     #[inline]
     pub(crate) fn poses(&self, q: &[f64], out: &mut [Pose32]) {
         debug_assert_eq!(q.len(), self.dof);
-        debug_assert!(out.len() > self.steps.len());
+        if out.is_empty() {
+            return;
+        }
+        let steps = &self.steps[..(out.len() - 1).min(self.steps.len())];
         // Every sine first: they are independent of each other and of the products, so their
         // polynomials overlap.
         const MAX: usize = 16;
         let mut sc = [(0.0f64, 1.0f64); MAX];
-        let short = self.steps.len() <= MAX;
+        let short = steps.len() <= MAX;
         if short {
-            for (slot, s) in sc.iter_mut().zip(&self.steps) {
+            for (slot, s) in sc.iter_mut().zip(steps) {
                 if matches!(s.motion, Motion::RotZ | Motion::Rot(_)) {
                     *slot = copa_robot::sin_cos(s.mult * q[s.var] + s.offset);
                 }
@@ -241,7 +245,7 @@ impl Kin {
         }
         let mut f = Frame::IDENTITY;
         out[0] = Pose32::IDENTITY;
-        for (k, (s, slot)) in self.steps.iter().zip(&mut out[1..]).enumerate() {
+        for (k, (s, slot)) in steps.iter().zip(&mut out[1..]).enumerate() {
             f = f.then_turn(s.turn, &s.r, &s.t);
             let v = s.mult * q[s.var] + s.offset;
             let trig = || {
@@ -514,6 +518,31 @@ mod tests {
         }
         // Both are f64 products rounded once to f32.
         assert!(worst < 1e-6, "{worst}");
+    }
+
+    #[test]
+    fn the_first_links_alone_get_the_poses_of_the_whole_chain_and_nothing_past_them_is_written() {
+        let robot = crate::RobotCollision::panda().expect("panda");
+        let chain = robot.chain();
+        let kin = Kin::new(robot.robot(), chain).expect("kin");
+        let n = kin.links();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(9);
+        let mut all = vec![Pose32::IDENTITY; n];
+        for _ in 0..50 {
+            let q: Vec<f64> = chain.random_configuration(&mut rng);
+            kin.poses(&q, &mut all);
+            for upto in 0..=n {
+                let mut some = vec![Pose32::IDENTITY; n];
+                kin.poses(&q, &mut some[..upto]);
+                for (k, (a, b)) in some.iter().zip(&all).enumerate() {
+                    if k < upto {
+                        assert_eq!((a.r, a.t), (b.r, b.t), "link {k} of {upto}");
+                    } else {
+                        assert_eq!((a.r, a.t), (Pose32::IDENTITY.r, Pose32::IDENTITY.t));
+                    }
+                }
+            }
+        }
     }
 
     #[test]
