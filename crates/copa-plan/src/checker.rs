@@ -1829,10 +1829,10 @@ impl Checker {
     /// (the halving proves `b` free with the rest of the motion), and first tests, at the
     /// fractions of the motion where the last [`HINTS`] motions refused with these buffers had a
     /// configuration in collision, the part (a link against the world, or a self pair) that
-    /// collided there, a link's group of spheres and shape that touched first (motions tried one
-    /// after another often collide at the same place; a motion with a configuration in
-    /// collision is never accepted). On the MotionBenchMaker
-    /// Panda problems four places saved the most (two and six less, eight lesser still).
+    /// collided there, and for a link first the fine sphere and shape that touched (motions
+    /// tried one after another often collide at the same place; a motion with a configuration
+    /// in collision is never accepted). On the MotionBenchMaker Panda problems four places saved
+    /// the most (two and six less, eight lesser still).
     #[must_use]
     pub(crate) fn motion_valid_hinted(
         &self,
@@ -1908,6 +1908,7 @@ impl Checker {
         }
         // Where the last refused motions collided, the part that collided there, without
         // growth: a configuration of the motion in collision refuses it (no proof covers one).
+        // Only the chain links up to the part are posed.
         for k in 0..refused_at.n {
             let (t, part, witness) = refused_at.at[k];
             if !(hinted && t > 0.0 && t < 1.0) {
@@ -2253,11 +2254,11 @@ impl Checker {
     #[inline]
     fn hint_hits(&self, poses: &[Pose32], part: Part, witness: Witness) -> bool {
         match (part, witness) {
-            (Part::Link(i), Some((k, o))) => {
+            (Part::Link(i), Some((sphere, shape))) => {
                 let l = &self.robot.links[i];
-                l.fine.get(k as usize).is_some_and(|s| {
+                l.fine.get(sphere as usize).is_some_and(|s| {
                     self.world
-                        .hit_among(&[o], place(&poses[l.chain_link], s), s[3])
+                        .hit_among(&[shape], place(&poses[l.chain_link], s), s[3])
                         .is_some()
                 }) || self.part_hits(poses, part)
             }
