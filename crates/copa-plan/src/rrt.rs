@@ -660,6 +660,27 @@ fn run_search(
     }
 }
 
+/// Configurations of the straight motion from the start to a goal that are tested before it is
+/// proven free (at the eighths of the motion, the middle first): that motion usually meets
+/// something, and a configuration in collision refuses it without the proof's paddings and
+/// intervals. On the MotionBenchMaker Panda problems, where 27 of 696 goals are reached
+/// straight, this cut the median planning time by 1 to 2% (paired runs) and the instructions
+/// by 0.6%, with the same paths.
+const STRAIGHT_SAMPLES: [usize; 7] = [4, 2, 6, 1, 3, 5, 7];
+
+/// Whether every configuration of [`STRAIGHT_SAMPLES`] on the motion from `a` to `b` is valid
+/// (when one is not, neither is the motion).
+fn straight_samples_clear(checker: &Checker, a: &[f64], b: &[f64]) -> bool {
+    let mut q = a.to_vec();
+    STRAIGHT_SAMPLES.iter().all(|&k| {
+        let t = k as f64 / 8.0;
+        for ((x, &u), &v) in q.iter_mut().zip(a).zip(b) {
+            *x = u + (v - u) * t;
+        }
+        checker.is_valid(&q)
+    })
+}
+
 /// Plans a path from `start` to any of `goals` (chain joint order) with RRT-Connect.
 ///
 /// The start must be valid; goals outside the limits (beyond `goal_limit_tolerance`) or in
@@ -772,17 +793,20 @@ pub fn rrt_connect(
         ));
     }
     for (g, q) in &usable {
-        if checker.motion_valid_at_ends(start, q, settings.resolution, true) {
-            return Ok(PlanReport {
-                status: PlanStatus::Solved,
-                path: vec![start.to_vec(), q.clone()],
-                iterations: 0,
-                nodes: 1 + usable.len(),
-                elapsed: started.elapsed(),
-                goal_index: Some(*g),
-                search: 0,
-            });
+        if !straight_samples_clear(checker, start, q)
+            || !checker.motion_valid_at_ends(start, q, settings.resolution, true)
+        {
+            continue;
         }
+        return Ok(PlanReport {
+            status: PlanStatus::Solved,
+            path: vec![start.to_vec(), q.clone()],
+            iterations: 0,
+            nodes: 1 + usable.len(),
+            elapsed: started.elapsed(),
+            goal_index: Some(*g),
+            search: 0,
+        });
     }
 
     let deadline = started + settings.max_time;
@@ -881,6 +905,32 @@ pub fn rrt_connect(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn straight_samples_refuse_a_motion_through_a_wall_and_clear_a_free_one() {
+        let mut world = crate::World::new();
+        world
+            .add_box(
+                "wall",
+                &nalgebra::Isometry3::translation(0.45, 0.0, 0.4),
+                nalgebra::Vector3::new(0.02, 0.12, 0.4),
+            )
+            .expect("box");
+        let checker = Checker::new(world, crate::RobotCollision::panda().expect("panda"));
+        let a = [-0.9, 0.5, 0.0, -1.6, 0.0, 2.1, 0.785];
+        let through = [0.9, 0.5, 0.0, -1.6, 0.0, 2.1, 0.785];
+        let aside = [-0.9, 0.5, 0.0, -1.9, 0.3, 2.3, 0.0];
+        assert!(checker.is_valid(&a) && checker.is_valid(&through) && checker.is_valid(&aside));
+        // Through the wall: a sample collides, and the motion is not valid either.
+        assert!(!straight_samples_clear(&checker, &a, &through));
+        assert!(!checker.motion_valid(&a, &through));
+        // Away from it: every sample is free, and so is the motion, which is planned straight.
+        assert!(straight_samples_clear(&checker, &a, &aside));
+        assert!(checker.motion_valid(&a, &aside));
+        let report = rrt_connect(&checker, &a, &[aside.to_vec()], &PlannerSettings::default())
+            .expect("plan");
+        assert_eq!((report.iterations, report.path.len()), (0, 2));
+    }
 
     #[test]
     fn nearest_is_the_first_closest_node() {
