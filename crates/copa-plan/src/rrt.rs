@@ -673,10 +673,7 @@ const STRAIGHT_SAMPLES: [usize; 7] = [4, 2, 6, 1, 3, 5, 7];
 fn straight_samples_clear(checker: &Checker, a: &[f64], b: &[f64]) -> bool {
     let mut q = a.to_vec();
     STRAIGHT_SAMPLES.iter().all(|&k| {
-        let t = k as f64 / 8.0;
-        for ((x, &u), &v) in q.iter_mut().zip(a).zip(b) {
-            *x = u + (v - u) * t;
-        }
+        crate::simplify::lerp_into(&mut q, a, b, k as f64 / 8.0);
         checker.is_valid(&q)
     })
 }

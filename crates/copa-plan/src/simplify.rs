@@ -81,7 +81,8 @@ fn reduce(checker: &Checker, path: &mut Vec<Vec<f64>>, resolution: f64) -> usize
     before - path.len()
 }
 
-fn lerp_into(out: &mut [f64], a: &[f64], b: &[f64], t: f64) {
+/// Writes into `out` the configuration a fraction `t` of the way from `a` to `b`.
+pub(crate) fn lerp_into(out: &mut [f64], a: &[f64], b: &[f64], t: f64) {
     for ((o, x), y) in out.iter_mut().zip(a).zip(b) {
         *o = x + (y - x) * t;
     }
