@@ -222,8 +222,8 @@ impl Kin {
     }
 
     /// The poses of the chain links at `q` (which must have the chain's length) into `out`,
-    /// base first: of the first `out.len()` links (every one when `out` is at least
-    /// [`Kin::links`] long).
+    /// base first: of the first `out.len()` links (every one when `out` has a slot for each
+    /// chain link).
     #[inline]
     pub(crate) fn poses(&self, q: &[f64], out: &mut [Pose32]) {
         debug_assert_eq!(q.len(), self.dof);
@@ -406,8 +406,8 @@ impl Frames {
 impl Kin {
     /// [`Kin::poses`] of [`LANES`] configurations at once, the same poses lane by lane:
     /// `q[v][l]` is variable `v` of configuration `l` (`q` has the chain's length), and the
-    /// poses of configuration `l` go to `out[l * links..(l + 1) * links]` (`links` =
-    /// [`Kin::links`]; `out` holds at least `LANES * links`).
+    /// poses of configuration `l` go to `out[l * links..(l + 1) * links]` (`links`: the
+    /// number of chain links; `out` holds at least `LANES * links`).
     pub(crate) fn poses_lanes(&self, q: &[[f64; LANES]], out: &mut [Pose32]) {
         debug_assert_eq!(q.len(), self.dof);
         let links = self.steps.len() + 1;

@@ -12,7 +12,7 @@
 //!   [`Checker::motion_valid`] (straight joint motions proven free along their whole length:
 //!   intervals tested at their middles with the spheres grown by how far they can move within
 //!   them, halved where a part is not yet proven; see "Continuous motion checks" below).
-//! - [`rrt_connect`], [`simplify`], [`time_parameterize`], [`validate_path`] and [`plan`], which
+//! - [`rrt_connect`], [`simplify()`], [`time_parameterize`], [`validate_path`] and [`plan`], which
 //!   does them all and never returns a trajectory that fails the final check at 64 samples per
 //!   radian.
 //!

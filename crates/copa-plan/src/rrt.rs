@@ -52,7 +52,7 @@ pub struct PlannerSettings {
     /// also covers a distance that exceeds it by a rounding (1e-9), so a tolerance written to a
     /// few decimals covers a distance printed to them.
     pub goal_limit_tolerance: f64,
-    /// Most random shortcut attempts of [`crate::simplify`] (it stops sooner after a run of
+    /// Most random shortcut attempts of [`crate::simplify()`] (it stops sooner after a run of
     /// attempts without gain).
     pub shortcut_attempts: usize,
     /// Sampling rate of the time-parameterised trajectory (Hz).

@@ -211,7 +211,8 @@ fn refine(mesh: &TriMesh, h: f64) -> (Vec<Point3<f64>>, Vec<[usize; 3]>) {
     refine_where(mesh, h, |_| true)
 }
 
-/// [`refine`] of the triangles `k` for which `cut(k)` holds.
+/// Cuts the triangles `k` for which `cut(k)` holds into `m^2` small ones with edges no longer
+/// than `h`, keeping the others whole; returns the points and the triangles as point indices.
 fn refine_where(
     mesh: &TriMesh,
     h: f64,

@@ -9,7 +9,7 @@
 //!   `generateContent`), by [`Replay`] (answers from a recorded transcript, offline), by
 //!   [`Scripted`] (answers from a function, for tests and simulation) and by [`Recorder`], which
 //!   wraps any of them and writes a transcript.
-//! - [`ask`] sends a [`Request`] with an [`AnswerParser`]'s JSON Schema, checks for refusals and
+//! - [`ask()`] sends a [`Request`] with an [`AnswerParser`]'s JSON Schema, checks for refusals and
 //!   cut answers, parses, and re-asks once, quoting the parse error, when the answer is unusable.
 //!   [`ask_all`] runs independent questions concurrently.
 //! - [`prompts`] holds CoPa's prompt templates (versioned files) and builds the questions;
@@ -86,7 +86,7 @@ pub type VlmFuture<'a> = Pin<Box<dyn Future<Output = Result<Reply, VlmError>> + 
 /// A vision-language model: sends one request, returns the reply.
 ///
 /// Implementations retry transient failures themselves; the reply's [`StopReason`] says whether
-/// the answer is complete (use [`ask`] to turn refusals and cut answers into errors).
+/// the answer is complete (use [`ask()`] to turn refusals and cut answers into errors).
 pub trait Vlm: Send + Sync + std::fmt::Debug {
     /// A short description (`openai:gpt-4o`, `replay:FILE`), written into transcripts.
     fn describe(&self) -> String;
@@ -146,7 +146,7 @@ pub fn open_recording(
 
 /// A synchronous facade: owns a small runtime and blocks on each call.
 ///
-/// Use it from synchronous code only; async callers should await [`Vlm::complete`] and [`ask`]
+/// Use it from synchronous code only; async callers should await [`Vlm::complete`] and [`ask()`]
 /// directly (blocking inside a running Tokio runtime panics in Tokio).
 #[derive(Debug)]
 pub struct Blocking<V> {
@@ -178,7 +178,7 @@ impl<V: Vlm> Blocking<V> {
         self.runtime.block_on(self.vlm.complete(request))
     }
 
-    /// [`ask`], blocking.
+    /// [`ask()`], blocking.
     pub fn ask<P: AnswerParser + ?Sized>(
         &self,
         request: &Request,
