@@ -44,6 +44,10 @@ pub struct PlanArgs {
     /// Sample with the Halton sequence instead of a random generator.
     #[arg(long)]
     halton: bool,
+    /// Dynamic-domain sampling: once a step from a node fails, that node takes only samples
+    /// within this distance (radians of joint-space distance; 0 turns it off).
+    #[arg(long, default_value_t = copa_plan::DEFAULT_DOMAIN_RADIUS, value_name = "RAD")]
+    domain_radius: f64,
     /// Move goals up to this far outside a joint limit onto the limit (radians).
     #[arg(long, default_value_t = 0.0, value_name = "RAD")]
     goal_limit_tolerance: f64,
@@ -148,6 +152,7 @@ pub fn run(a: &PlanArgs) -> Result<()> {
     let settings = PlannerSettings {
         seed: a.seed,
         range: a.range,
+        domain_radius: a.domain_radius,
         max_time: Duration::from_secs_f64(a.max_time),
         threads: a.threads,
         sampler: if a.halton {
@@ -189,9 +194,11 @@ pub fn run(a: &PlanArgs) -> Result<()> {
         writeln!(o, "status       {}", r.status)?;
         writeln!(
             o,
-            "search       {} iterations, {} nodes, {:.3} ms",
+            "search       {} iterations ({} samples drawn again), {} nodes, {} steps tested, {:.3} ms",
             r.iterations,
+            r.redrawn,
             r.nodes,
+            r.steps,
             r.elapsed.as_secs_f64() * 1e3
         )?;
         if let (Some(s), Some(t)) = (&plan.simplify, &plan.trajectory) {

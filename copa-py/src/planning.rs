@@ -428,11 +428,13 @@ impl PyPlanningScene {
     /// ``start_in_collision``, ``start_outside_limits``, ``goal_in_collision``,
     /// ``goal_outside_limits``, ``no_goal``), ``solved``, ``message``, ``path`` (simplified
     /// waypoints, (N, dof)), ``raw_path`` (the search's waypoints), ``iterations``, ``nodes``,
+    /// ``steps`` (straight steps tested), ``redrawn`` (samples drawn again by dynamic-domain
+    /// sampling, whose radius ``domain_radius`` sets; ``None`` for the default, 0 for off),
     /// ``goal_index``, ``planning_time`` and ``simplify_time`` (seconds), ``length_before`` and
     /// ``length_after`` (radians), and ``trajectory`` (``times``, ``positions``, ``velocities``,
     /// ``accelerations`` sampled at ``rate_hz``) or ``None``. Contacts of a start or goal in
     /// collision are under ``contacts``.
-    #[pyo3(signature = (start, goals, *, seed = 0, range = 1.0, time_limit = 1.0, max_iterations = 100_000, resolution = None, rate_hz = 100.0, velocity_scale = 1.0, acceleration_scale = 1.0))]
+    #[pyo3(signature = (start, goals, *, seed = 0, range = 1.0, time_limit = 1.0, max_iterations = 100_000, resolution = None, domain_radius = None, rate_hz = 100.0, velocity_scale = 1.0, acceleration_scale = 1.0))]
     #[allow(clippy::too_many_arguments)]
     fn plan<'py>(
         &self,
@@ -444,6 +446,7 @@ impl PyPlanningScene {
         time_limit: f64,
         max_iterations: usize,
         resolution: Option<f64>,
+        domain_radius: Option<f64>,
         rate_hz: f64,
         velocity_scale: f64,
         acceleration_scale: f64,
@@ -462,6 +465,7 @@ impl PyPlanningScene {
             max_time: Duration::from_secs_f64(time_limit),
             max_iterations,
             resolution: resolution.unwrap_or(self.checker.resolution()),
+            domain_radius: domain_radius.unwrap_or(copa_plan::DEFAULT_DOMAIN_RADIUS),
             rate_hz,
             velocity_scale,
             acceleration_scale,
@@ -518,6 +522,8 @@ fn plan_dict<'py>(py: Python<'py>, plan: &Plan, dof: usize) -> PyResult<Bound<'p
     out.set_item("raw_path", path_array(py, &r.path, dof)?)?;
     out.set_item("iterations", r.iterations)?;
     out.set_item("nodes", r.nodes)?;
+    out.set_item("steps", r.steps)?;
+    out.set_item("redrawn", r.redrawn)?;
     out.set_item("goal_index", r.goal_index)?;
     out.set_item("planning_time", r.elapsed.as_secs_f64())?;
     match &plan.simplify {

@@ -109,6 +109,17 @@ def test_plans_are_seeded():
     np.testing.assert_array_equal(first["path"], again["path"])
 
 
+def test_dynamic_domains_can_be_turned_off_and_a_bad_radius_is_named():
+    scene = copa.PlanningScene.from_yaml(scene_text(POST))
+    off = scene.plan(LEFT, [RIGHT], seed=11, time_limit=5.0, domain_radius=0.0)
+    assert off["solved"] and off["redrawn"] == 0
+    assert off["steps"] >= len(off["raw_path"]) - 1 >= 1
+    default = scene.plan(LEFT, [RIGHT], seed=11, time_limit=5.0)
+    assert default["solved"] and default["redrawn"] <= default["iterations"]
+    with pytest.raises(copa.PlanningError, match="domain_radius"):
+        scene.plan(LEFT, [RIGHT], domain_radius=-1.0)
+
+
 def test_planning_outcomes_are_statuses():
     scene = copa.PlanningScene.from_yaml(scene_text(POST))
     start_hit = scene.plan(READY, RIGHT, time_limit=1.0)

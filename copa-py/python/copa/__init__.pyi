@@ -196,13 +196,15 @@ class PlanningScene:
         time_limit: float = 1.0,
         max_iterations: int = 100000,
         resolution: float | None = None,
+        domain_radius: float | None = None,
         rate_hz: float = 100.0,
         velocity_scale: float = 1.0,
         acceleration_scale: float = 1.0,
     ) -> dict[str, Any]:
-        """RRT-Connect, then shortcutting, time parameterisation and a final check at 64 samples
+        """RRT-Connect with dynamic-domain sampling (``domain_radius`` in rad, 4 by default,
+        0 for off), then shortcutting, time parameterisation and a final check at 64 samples
         per radian: status, solved, message, path (N, 7), raw_path, iterations, nodes,
-        goal_index, planning_time, simplify_time (s), length_before, length_after (rad),
+        steps, redrawn, goal_index, planning_time, simplify_time (s), length_before, length_after (rad),
         contacts, trajectory (times, positions, velocities, accelerations) or None."""
 
 Checker = PlanningScene

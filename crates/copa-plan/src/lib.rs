@@ -105,7 +105,10 @@ pub use robot::{
     DEFAULT_ACCELERATION_LIMIT, PANDA_ACCELERATION_LIMITS, PANDA_FINGER_JOINT,
     PANDA_FINGER_OPENING, RobotCollision,
 };
-pub use rrt::{PlanReport, PlanStatus, PlannerSettings, Sampler, rrt_connect};
+pub use rrt::{
+    DEFAULT_DOMAIN_RADIUS, MAX_REJECTED, PlanReport, PlanStatus, PlannerSettings, Sampler,
+    rrt_connect,
+};
 pub use simplify::{SimplifyReport, path_length, simplify};
 pub use trajectory::{
     Trajectory, time_as_one_motion, time_parameterize, validate_path, validate_trajectory,

@@ -1053,3 +1053,52 @@ fn balanced_trees_grow_fewer_nodes() {
         total[1]
     );
 }
+
+/// Dynamic-domain sampling against none, on the first problems of three families: most steps
+/// toward samples there fail (against shelves, bars and box walls), and with domains the nodes
+/// that failed stop taking the samples behind their obstacles, so fewer steps are tested (on
+/// all 696 problems, 54% fewer).
+#[test]
+fn dynamic_domains_test_fewer_steps_on_motion_bench_maker() {
+    let problems = match mbm_problems() {
+        Ok(p) => p,
+        Err(reason) => {
+            println!("SKIP dynamic_domains_test_fewer_steps_on_motion_bench_maker: {reason}");
+            return;
+        }
+    };
+    let mut steps = [0usize; 2];
+    for family in ["bookshelf_small_panda", "cage_panda", "box_panda"] {
+        for i in 1..=6 {
+            let (checker, start, goals) = mbm_problem(&problems, family, i);
+            for (k, domain_radius) in [0.0, copa_plan::DEFAULT_DOMAIN_RADIUS]
+                .into_iter()
+                .enumerate()
+            {
+                let settings = PlannerSettings {
+                    seed: 1,
+                    domain_radius,
+                    max_time: Duration::from_secs(20),
+                    ..PlannerSettings::default()
+                };
+                let report = rrt_connect(&checker, &start, &goals, &settings).expect("plan");
+                assert!(report.solved(), "{family} {i}: {}", report.status);
+                validate_path(&checker, &report.path, VALIDATION_RESOLUTION).expect("valid");
+                if k == 0 {
+                    assert_eq!(
+                        report.redrawn, 0,
+                        "{family} {i}: drawn again with domains off"
+                    );
+                }
+                steps[k] += report.steps;
+            }
+        }
+    }
+    println!("steps tested: domains off {}, on {}", steps[0], steps[1]);
+    assert!(
+        4 * steps[1] < 3 * steps[0],
+        "with domains {} steps were tested, without {}",
+        steps[1],
+        steps[0]
+    );
+}

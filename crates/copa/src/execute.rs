@@ -728,6 +728,8 @@ fn follow_line(
             path: path.clone(),
             iterations: 0,
             nodes: path.len(),
+            steps: path.len().saturating_sub(1),
+            redrawn: 0,
             elapsed: started.elapsed(),
             goal_index: Some(0),
             search: 0,
