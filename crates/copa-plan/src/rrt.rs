@@ -1027,10 +1027,27 @@ mod tests {
         (checker, start, goal)
     }
 
+    /// One search (number 0) from `start` to `goal` with `settings` and `seed`.
+    fn search_once(
+        checker: &Checker,
+        start: &[f64],
+        goal: &[f64],
+        settings: &PlannerSettings,
+        seed: u64,
+    ) -> SearchResult {
+        let stop = AtomicUsize::new(usize::MAX);
+        let ctl = SearchControl {
+            seed,
+            deadline: Instant::now() + Duration::from_secs(30),
+            stop: &stop,
+            me: 0,
+        };
+        run_search(checker, start, &[(0, goal.to_vec())], settings, &ctl)
+    }
+
     #[test]
     fn dynamic_domains_draw_samples_again_only_when_on_and_paths_stay_valid() {
         let (checker, start, goal) = walled();
-        let goals = [(0, goal.clone())];
         let mut redrawn = [0usize; 2];
         for seed in 0..12 {
             for (k, radius) in [0.0, DEFAULT_DOMAIN_RADIUS].into_iter().enumerate() {
@@ -1038,14 +1055,7 @@ mod tests {
                     domain_radius: radius,
                     ..PlannerSettings::default()
                 };
-                let stop = AtomicUsize::new(usize::MAX);
-                let ctl = SearchControl {
-                    seed,
-                    deadline: Instant::now() + Duration::from_secs(30),
-                    stop: &stop,
-                    me: 0,
-                };
-                let r = run_search(&checker, &start, &goals, &settings, &ctl);
+                let r = search_once(&checker, &start, &goal, &settings, seed);
                 let (path, _) = r.path.expect("solved");
                 assert_eq!(path.first(), Some(&start));
                 assert_eq!(path.last(), Some(&goal));
@@ -1067,14 +1077,7 @@ mod tests {
             domain_radius: 1e-6,
             ..PlannerSettings::default()
         };
-        let stop = AtomicUsize::new(usize::MAX);
-        let ctl = SearchControl {
-            seed: 3,
-            deadline: Instant::now() + Duration::from_secs(30),
-            stop: &stop,
-            me: 0,
-        };
-        let r = run_search(&checker, &start, &[(0, goal)], &settings, &ctl);
+        let r = search_once(&checker, &start, &goal, &settings, 3);
         assert!(
             r.path.is_some(),
             "not solved in {} iterations",
