@@ -504,7 +504,8 @@ impl Search<'_> {
     }
 
     /// Extends `tree` by one step toward `target` from its nearest node, or from node `from`
-    /// when given (the node the previous step of a connect added, which lies on the way).
+    /// when given (that nearest node, found already, or the node the previous step of a
+    /// connect added, which lies on the way).
     /// `target_valid` says that `target` is known to be valid (a node of the other tree), so a
     /// step that reaches it need not test it again.
     fn grow(
