@@ -211,8 +211,9 @@ fn refine(mesh: &TriMesh, h: f64) -> (Vec<Point3<f64>>, Vec<[usize; 3]>) {
     refine_where(mesh, h, |_| true)
 }
 
-/// Cuts the triangles `k` for which `cut(k)` holds into `m^2` small ones with edges no longer
-/// than `h`, keeping the others whole; returns the points and the triangles as point indices.
+/// Cuts each triangle `k` for which `cut(k)` holds into `m^2` small ones with edges no longer
+/// than `h` (`m` from its longest edge, at most 400); returns the points and the small triangles
+/// as point indices. Triangles for which `cut(k)` does not hold are left out.
 fn refine_where(
     mesh: &TriMesh,
     h: f64,
